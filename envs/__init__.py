@@ -1,0 +1,27 @@
+"""Sparse-reward pixel environments for Meta-World and Adroit, registered as ``BOOS/<task>-v0``.
+
+Importing this package registers the ids; it needs no torch and no part of the algorithm.
+"""
+
+import os
+
+# The renderer backend is chosen when mujoco is first imported, so this must come before it.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from sb3_boos.envs.manipulation_env import OBS_MODES, REWARD_MODES, ManipulationEnv, stack_frames  # noqa: E402
+from sb3_boos.envs.registration import register_envs  # noqa: E402
+from sb3_boos.envs.tasks import HEADLINE_TASKS, TASKS, TaskSpec, get_task  # noqa: E402
+
+register_envs()
+
+__all__ = [
+    "HEADLINE_TASKS",
+    "OBS_MODES",
+    "REWARD_MODES",
+    "TASKS",
+    "ManipulationEnv",
+    "TaskSpec",
+    "get_task",
+    "register_envs",
+    "stack_frames",
+]

@@ -1,0 +1,3 @@
+from sb3_boos.cli import main
+
+main()
