@@ -1,0 +1,285 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import DDPG, SAC, TD3
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.logger import configure
+
+from sb3_boos.buffers import BOOSReplayBuffer, stack_windows
+from sb3_boos.callbacks import OfflineRatioCallback
+from sb3_boos.demos import Demonstrations
+from sb3_boos.schedules import Constant, ExponentialDecay
+
+VECTOR = spaces.Box(-np.inf, np.inf, (3,), np.float32)
+ACTION = spaces.Box(-1, 1, (2,), np.float32)
+
+
+def tagged_demos(n_episodes=3, length=10, tag=1000.0):
+    """Demos whose observations read (tag + episode, step, 0): recognisable in a batch."""
+    observations = [np.stack([[tag + e, t, 0.0] for t in range(length + 1)]).astype(np.float32) for e in range(n_episodes)]
+    actions = [np.full((length, 2), 0.5, np.float32) for _ in range(n_episodes)]
+    rewards = [np.arange(length, dtype=np.float32) for _ in range(n_episodes)]
+    return Demonstrations(observations, actions, rewards)
+
+
+def fill(buffer, lengths, n_envs=1, truncate=True):
+    """Add episodes of the given lengths; obs = (episode, step, env); returns the number of transitions."""
+    episode = np.zeros(n_envs, int)
+    step = np.zeros(n_envs, int)
+    lengths = list(lengths)
+    added = 0
+    current = [lengths[0]] * n_envs
+    while added < sum(lengths):
+        obs = np.stack([[episode[e], step[e], e] for e in range(n_envs)]).astype(np.float32)
+        done = step + 1 >= np.array(current)
+        next_obs = obs.copy()
+        next_obs[:, 1] += 1
+        action = np.stack([[episode[e] / 100, step[e] / 1000] for e in range(n_envs)])
+        infos = [{"TimeLimit.truncated": bool(d and truncate)} for d in done]
+        buffer.add(obs, next_obs, action, step.astype(np.float32), done, infos)
+        added += n_envs
+        step += 1
+        for e in range(n_envs):
+            if done[e]:
+                episode[e] += 1
+                step[e] = 0
+                current[e] = lengths[episode[e] % len(lengths)]
+    return added
+
+
+def test_is_an_sb3_replay_buffer_and_samples_like_one_without_demos():
+    buffer = BOOSReplayBuffer(100, VECTOR, ACTION, device="cpu")
+    assert isinstance(buffer, ReplayBuffer)
+    fill(buffer, [7, 5])
+    batch = buffer.sample(32)
+    assert batch.observations.shape == (32, 3) and batch.actions.shape == (32, 2)
+    assert batch.rewards.shape == (32, 1) and batch.dones.shape == (32, 1)
+    th.testing.assert_close(batch.next_observations[:, 1], batch.observations[:, 1] + 1)
+    th.testing.assert_close(batch.rewards[:, 0], batch.observations[:, 1])
+    assert buffer.last_n_offline == 0
+
+
+@pytest.mark.parametrize("t, n_offline", [(0, 192), (100_000, 173), (1_000_000, 70), (2_000_000, 64)])
+def test_first_rows_are_the_demos_in_the_scheduled_number(t, n_offline):
+    buffer = BOOSReplayBuffer(1000, VECTOR, ACTION, device="cpu", demos=tagged_demos())
+    fill(buffer, [20])
+    buffer.n_sampled = t  # a resumed run continues its schedule
+    batch = buffer.sample(256)
+    from_demos = batch.observations[:, 0] >= 1000
+    assert from_demos[:n_offline].all() and not from_demos[n_offline:].any()
+    assert buffer.last_n_offline == n_offline
+    assert buffer.last_offline_ratio == pytest.approx(ExponentialDecay()(t))
+    assert buffer.n_sampled == t + 1
+
+
+def test_demo_share_over_many_batches_and_uniform_demo_coverage():
+    buffer = BOOSReplayBuffer(1000, VECTOR, ACTION, device="cpu", demos=tagged_demos(), schedule=Constant(0.3))
+    fill(buffer, [20])
+    steps = []
+    for _ in range(200):
+        batch = buffer.sample(50)
+        demo_rows = batch.observations[batch.observations[:, 0] >= 1000]
+        assert len(demo_rows) == 15
+        steps.append(demo_rows[:, 1])
+        # Demo transitions keep their own next observation, reward and (time-out) done flag.
+        th.testing.assert_close(batch.next_observations[:15, 1], batch.observations[:15, 1] + 1)
+        assert (batch.dones[:15] == 0).all()
+    counts = np.bincount(th.cat(steps).int().numpy(), minlength=10)
+    assert counts.min() > 0.6 * counts.mean()  # every demo step gets drawn
+
+
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_sequences_never_cross_episode_ends_the_write_head_or_the_wrap(n_envs):
+    buffer = BOOSReplayBuffer(60 * n_envs, VECTOR, ACTION, device="cpu", n_envs=n_envs)
+    fill(buffer, [3, 9, 5, 12, 2, 7] * 4, n_envs=n_envs)  # wraps the 60-slot ring
+    assert buffer.full
+    for _ in range(30):
+        horizon = 4
+        seq = buffer.sample_sequences(64, horizon)
+        obs = seq.observations
+        assert obs.shape == (horizon + 1, 64, 3) and seq.actions.shape == (horizon, 64, 2)
+        assert (obs[:, :, 0] == obs[0:1, :, 0]).all(), "one episode per window"
+        assert (obs[:, :, 2] == obs[0:1, :, 2]).all(), "one env per window"
+        th.testing.assert_close(obs[1:, :, 1] - obs[:-1, :, 1], th.ones(horizon, 64))
+        th.testing.assert_close(seq.rewards, obs[:-1, :, 1])
+        th.testing.assert_close(seq.actions[:, :, 1] * 1000, obs[:-1, :, 1], atol=1e-3, rtol=0)
+        assert (seq.terminals == 0).all(), "time-outs are not terminal"
+    # Windows may end at an episode's last step but never start so late that they would leave it.
+    valid = buffer.valid_starts(4)
+    rows, envs = np.nonzero(valid)
+    assert len(rows) > 0
+    assert not valid[buffer.pos - 3 : buffer.pos].any(), "no window crosses the write head"
+    assert not valid[60 - 3 :].any(), "no window wraps around the ring end"
+
+
+def test_terminal_steps_are_terminal_but_time_outs_are_not():
+    buffer = BOOSReplayBuffer(100, VECTOR, ACTION, device="cpu")
+    fill(buffer, [5], truncate=False)
+    fill(buffer, [5], truncate=True)
+    seq = buffer.sample_sequences(256, 5)
+    ends_terminal = seq.terminals[-1] == 1
+    assert ends_terminal.any() and (~ends_terminal).any()
+    assert (seq.terminals[:-1] == 0).all()
+
+
+def test_too_long_a_window_is_a_clear_error():
+    buffer = BOOSReplayBuffer(100, VECTOR, ACTION, device="cpu")
+    fill(buffer, [3, 3])
+    with pytest.raises(ValueError, match="No online window of 4 transition"):
+        buffer.sample_sequences(8, 4)
+    with pytest.raises(ValueError, match="horizon must be an integer >= 1"):
+        buffer.sample_sequences(8, 0)
+
+
+def test_rebuilt_frame_stacks_equal_what_the_env_returned():
+    env = gym.make("BOOS/mw-reach-v0", image_size=32, max_episode_steps=12)
+    buffer = BOOSReplayBuffer(40, env.observation_space, env.action_space, device="cpu", frame_stack=3)
+    env.action_space.seed(0)
+    obs, _ = env.reset(seed=0)
+    returned = {}
+    for _ in range(55):  # a few episodes, wrapping the 40-slot ring
+        action = env.action_space.sample()
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        info["TimeLimit.truncated"] = truncated
+        returned[buffer.pos] = (obs.copy(), next_obs.copy())
+        buffer.add(obs[None], next_obs[None], action[None], np.array([reward]), np.array([truncated]), [info])
+        obs = env.reset()[0] if truncated else next_obs
+    rows = np.flatnonzero(buffer.valid_starts(1)[:, 0])
+    assert len(rows) >= 35
+    window = buffer._online.window(rows, np.zeros_like(rows), 1)
+    stacks = stack_windows(th.as_tensor(window["frames"][None]), 3).numpy()
+    for i, row in enumerate(rows):
+        np.testing.assert_array_equal(stacks[0, i], returned[row][0])
+        np.testing.assert_array_equal(stacks[1, i], returned[row][1])
+    env.close()
+
+
+def test_dict_observations_stack_pixels_only():
+    space = spaces.Dict(
+        {"pixels": spaces.Box(0, 255, (6, 8, 8), np.uint8), "proprio": spaces.Box(-np.inf, np.inf, (2,), np.float32)}
+    )
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 255, (30, 3, 8, 8), dtype=np.uint8)
+    episode_obs = {"pixels": np.stack([np.concatenate([frames[max(t - 1, 0)], frames[t]]) for t in range(30)]),
+                   "proprio": np.stack([[t, -t] for t in range(30)]).astype(np.float32)}  # fmt: skip
+    demos = Demonstrations([{k: v[:11] for k, v in episode_obs.items()}], [np.zeros((10, 2))], [np.zeros(10)])
+    buffer = BOOSReplayBuffer(50, space, ACTION, device="cpu", frame_stack=2, demos=demos, schedule=Constant(0.5))
+    for t in range(29):
+        obs = {k: v[t : t + 1] for k, v in episode_obs.items()}
+        nxt = {k: v[t + 1 : t + 2] for k, v in episode_obs.items()}
+        buffer.add(obs, nxt, np.zeros((1, 2)), np.zeros(1), np.array([t == 28]), [{}])
+    batch = buffer.sample(16)
+    assert set(batch.observations) == {"pixels", "proprio"}
+    assert batch.observations["pixels"].shape == (16, 6, 8, 8)
+    steps = batch.observations["proprio"][:, 0].long().numpy()
+    np.testing.assert_array_equal(batch.observations["pixels"].numpy(), episode_obs["pixels"][steps])
+    np.testing.assert_array_equal(batch.next_observations["pixels"].numpy(), episode_obs["pixels"][steps + 1])
+    seq = buffer.sample_sequences(8, 3)
+    assert seq.observations["pixels"].shape == (4, 8, 6, 8, 8) and seq.observations["proprio"].shape == (4, 8, 2)
+
+
+def test_memory_per_transition_is_about_one_frame():
+    space = spaces.Box(0, 255, (9, 84, 84), np.uint8)
+    buffer = BOOSReplayBuffer(100_000, space, spaces.Box(-1, 1, (4,), np.float32), device="cpu", frame_stack=3)
+    frame_bytes = 3 * 84 * 84
+    assert buffer.nbytes / 100_000 <= 1.1 * frame_bytes
+    sb3 = ReplayBuffer(1000, space, spaces.Box(-1, 1, (4,), np.float32), device="cpu")
+    assert sb3.observations.nbytes / 1000 + sb3.next_observations.nbytes / 1000 == 6 * frame_bytes
+
+
+@pytest.mark.parametrize("algo", [SAC, TD3, DDPG])
+def test_sb3_algorithms_learn_with_the_buffer_and_log_the_ratio(algo, tmp_path):
+    env = gym.make("Pendulum-v1")
+    demos = Demonstrations(
+        [np.random.default_rng(e).normal(size=(21, 3)).astype(np.float32) for e in range(2)],
+        [np.zeros((20, 1), np.float32)] * 2,
+        [np.zeros(20, np.float32)] * 2,
+    )
+    model = algo(
+        "MlpPolicy", env, learning_starts=50, batch_size=32, buffer_size=1000, seed=0,
+        replay_buffer_class=BOOSReplayBuffer, replay_buffer_kwargs=dict(demos=demos), policy_kwargs=dict(net_arch=[16]),
+    )  # fmt: skip
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(300, callback=OfflineRatioCallback(), log_interval=1)
+    assert isinstance(model.replay_buffer, BOOSReplayBuffer)
+    assert model.replay_buffer.n_sampled > 0
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
+    assert "train/offline_ratio" in header
+    ratio = float(model.logger.name_to_value.get("train/offline_ratio", ExponentialDecay()(model.replay_buffer.n_sampled - 1)))
+    assert 0.74 < ratio <= 0.75
+
+
+def test_sb3_contrib_algorithms_take_the_buffer():
+    sb3_contrib = pytest.importorskip("sb3_contrib")
+    env = gym.make("Pendulum-v1")
+    for algo in (sb3_contrib.TQC, sb3_contrib.CrossQ):
+        model = algo("MlpPolicy", env, learning_starts=20, batch_size=16, buffer_size=500, seed=0,
+                     replay_buffer_class=BOOSReplayBuffer, policy_kwargs=dict(net_arch=[16]))  # fmt: skip
+        model.learn(40)
+        assert model.replay_buffer.n_sampled > 0
+
+
+def test_save_and_load_round_trip_the_online_data_demos_and_schedule(tmp_path):
+    env = gym.make("Pendulum-v1")
+    demos = tagged_demos(length=10)
+    demos = Demonstrations([o[:, :3] for o, *_ in demos], [np.zeros((10, 1))] * 3, [np.zeros(10)] * 3)
+    model = SAC("MlpPolicy", env, learning_starts=30, batch_size=16, buffer_size=500, seed=0,
+                replay_buffer_class=BOOSReplayBuffer, replay_buffer_kwargs=dict(demos=demos))  # fmt: skip
+    model.learn(60)
+    model.save_replay_buffer(tmp_path / "buffer")
+    other = SAC("MlpPolicy", env, buffer_size=500, replay_buffer_class=BOOSReplayBuffer)
+    other.load_replay_buffer(tmp_path / "buffer")
+    old, new = model.replay_buffer, other.replay_buffer
+    assert new.n_sampled == old.n_sampled > 0 and new.size() == old.size() == 60
+    assert len(new.demos) == 3 and new.schedule == old.schedule
+    np.random.seed(1)
+    a = old.sample(32)
+    np.random.seed(1)
+    b = new.sample(32)
+    for x, y in zip(a, b):
+        if x is not None:
+            th.testing.assert_close(x, y)
+
+
+def test_demos_from_a_saved_file(tmp_path):
+    path = tagged_demos().save(tmp_path / "demos")
+    buffer = BOOSReplayBuffer(100, VECTOR, ACTION, device="cpu", demos=path)
+    assert len(buffer.demos) == 3
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, message",
+    [
+        (dict(demos=Demonstrations([np.zeros((3, 4))], [np.zeros((2, 2))], [np.zeros(2)])), ValueError,
+         r"observations \(\(4,\), dtype\('float64'\)\) do not fit the replay buffer's \(\(3,\), dtype\('float32'\)\)"),
+        (dict(demos=Demonstrations([np.zeros((3, 3), np.float32)], [np.zeros((2, 5))], [np.zeros(2)])), ValueError,
+         r"actions \(5,\) do not fit the replay buffer's \(2,\)"),
+        (dict(demos="no/such/file.npz"), FileNotFoundError, "No demonstrations file at no/such/file.npz"),
+        (dict(demos=[1, 2]), TypeError, "demos must be a Demonstrations"),
+        (dict(schedule=0.5), TypeError, "schedule must be a callable"),
+        (dict(frame_stack=0), ValueError, "frame_stack must be an integer >= 1"),
+    ],
+)  # fmt: skip
+def test_bad_input_is_a_clear_error(kwargs, error, message):
+    with pytest.raises(error, match=message):
+        BOOSReplayBuffer(100, VECTOR, ACTION, device="cpu", **kwargs)
+
+
+def test_frame_stack_must_divide_the_channels():
+    with pytest.raises(ValueError, match=r"frame_stack=4 does not divide the 9 channels"):
+        BOOSReplayBuffer(10, spaces.Box(0, 255, (9, 8, 8), np.uint8), ACTION, device="cpu", frame_stack=4)
+
+
+def test_schedule_out_of_range_is_caught():
+    buffer = BOOSReplayBuffer(100, VECTOR, ACTION, device="cpu", demos=tagged_demos(), schedule=lambda t: 1.5)
+    fill(buffer, [5])
+    with pytest.raises(ValueError, match=r"schedule returned p=1.5 at t=0"):
+        buffer.sample(8)
+
+
+def test_callback_refuses_another_buffer():
+    model = SAC("MlpPolicy", gym.make("Pendulum-v1"), learning_starts=5, buffer_size=100)
+    with pytest.raises(TypeError, match="needs replay_buffer_class=BOOSReplayBuffer"):
+        model.learn(10, callback=OfflineRatioCallback())
