@@ -108,6 +108,7 @@ class ManipulationEnv(gym.Env):
         self._frames: deque[np.ndarray] = deque(maxlen=self.frame_stack)
         self._state_obs = np.zeros(self._sim.state_dim)
         self._is_success = False
+        self.last_dense_reward = 0.0  # the task's shaped reward of the last step, whatever the reward_mode
 
     @property
     def uses_pixels(self) -> bool:
@@ -135,6 +136,7 @@ class ManipulationEnv(gym.Env):
             self._state_obs, reward, success = self._sim.step(action)
             dense_reward += reward
         self._is_success = self._is_success or success
+        self.last_dense_reward = dense_reward
         if self.uses_pixels:
             self._frames.append(self.render_frame())
         reward = {"sparse": float(success), "sparse_minus_one": float(success) - 1.0, "dense": dense_reward}[self.reward_mode]

@@ -1,0 +1,88 @@
+"""``python -m sb3_boos.demos collect|show``: collect expert demonstrations, or look at them."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import gymnasium as gym
+import numpy as np
+
+import sb3_boos  # noqa: F401  (registers the ids)
+from sb3_boos.contact_sheet import tile_rows, write_png
+from sb3_boos.demos.collect import collect_expert_demos, load_demos
+from sb3_boos.envs import TASKS
+
+
+def _task_of(env_id: str) -> str:
+    for spec in TASKS.values():
+        if spec.env_id == env_id:
+            return spec.name
+    raise SystemExit(f"Unknown env id {env_id!r}. Valid: {', '.join(s.env_id for s in TASKS.values())}")
+
+
+def collect(args: argparse.Namespace) -> None:
+    task = _task_of(args.env)
+    recording, stats = collect_expert_demos(
+        args.env, args.n, seed=args.seed, max_attempts=args.max_attempts, action_repeat=args.action_repeat
+    )
+    path = recording.save(Path(args.out) / f"{task}.npz")
+    rate = stats["kept"] / stats["attempts"]
+    print(
+        f"expert success at the last step: {stats['kept']}/{stats['attempts']} episodes ({rate:.0%}); "
+        f"at any step: {stats['succeeded_at_any_step']}/{stats['attempts']}"
+    )
+    print(f"wrote {stats['kept']} demos to {path} ({path.stat().st_size / 1024:.0f} KiB)")
+
+
+def show(args: argparse.Namespace) -> None:
+    task = _task_of(args.env)
+    env = gym.make(args.env, image_size=args.image_size, frame_stack=1, camera=args.camera)
+    demos = load_demos(env, n=args.n, path=args.demos)
+    env.close()
+    rows, labels = [], []
+    for i, episode in enumerate(demos):
+        frames = episode.observations[:: args.every]
+        rows.append(np.concatenate([frame.transpose(1, 2, 0) for frame in frames], axis=1))
+        labels.append(f"{task} demo {i}: {len(episode.actions)} steps, first success at step "
+                      f"{int(np.argmax(episode.rewards > 0)) + 1}, every {args.every} steps")  # fmt: skip
+    print(f"wrote {write_png(args.out, tile_rows(rows, labels))}")
+    if args.video:
+        video = Path(args.video)
+        video.parent.mkdir(parents=True, exist_ok=True)
+        size = args.image_size
+        writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 25, (size, size))
+        for episode in demos:
+            for frame in episode.observations:
+                writer.write(np.ascontiguousarray(frame.transpose(1, 2, 0)[:, :, ::-1]))
+        writer.release()
+        print(f"wrote {video}")
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m sb3_boos.demos", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+    c = commands.add_parser("collect", help="collect successful expert episodes of a task")
+    c.add_argument("--env", required=True, help="a BOOS/... env id, e.g. BOOS/mw-pick-place-v0")
+    c.add_argument("-n", type=int, default=5, help="episodes to keep")
+    c.add_argument("--out", required=True, help="folder for <task>.npz")
+    c.add_argument("--seed", type=int, default=0, help="reset seed of the first episode")
+    c.add_argument("--max-attempts", type=int, default=None)
+    c.add_argument("--action-repeat", type=int, default=2)
+    s = commands.add_parser("show", help="contact sheet (and video) of a task's demos")
+    s.add_argument("--env", required=True)
+    s.add_argument("--out", required=True, help="PNG file")
+    s.add_argument("--demos", default=None, help="a recording (.npz); default the shipped one")
+    s.add_argument("-n", type=int, default=5)
+    s.add_argument("--every", type=int, default=10, help="show every k-th frame")
+    s.add_argument("--image-size", type=int, default=96)
+    s.add_argument("--camera", default=None)
+    s.add_argument("--video", default=None, help="also write an MP4 of all demos")
+    args = parser.parse_args(argv)
+    {"collect": collect, "show": show}[args.command](args)
+
+
+if __name__ == "__main__":
+    main()
