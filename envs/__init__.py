@@ -9,6 +9,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from sb3_boos.envs.manipulation_env import OBS_MODES, REWARD_MODES, ManipulationEnv, stack_frames  # noqa: E402
+from sb3_boos.envs.point_reach import PointReachEnv  # noqa: E402
 from sb3_boos.envs.registration import register_envs  # noqa: E402
 from sb3_boos.envs.tasks import HEADLINE_TASKS, TASKS, TaskSpec, get_task  # noqa: E402
 
@@ -20,6 +21,7 @@ __all__ = [
     "REWARD_MODES",
     "TASKS",
     "ManipulationEnv",
+    "PointReachEnv",
     "TaskSpec",
     "get_task",
     "register_envs",

@@ -25,6 +25,8 @@ make_manipulation_env.metadata = ManipulationEnv.metadata  # gym.make reads the 
 
 def register_envs() -> None:
     """Register every task once; safe to call again."""
+    if "BOOS/point-reach-v0" not in gym.registry:
+        gym.register(id="BOOS/point-reach-v0", entry_point="sb3_boos.envs.point_reach:PointReachEnv", max_episode_steps=25)
     for spec in TASKS.values():
         if spec.env_id in gym.registry:
             continue

@@ -9,6 +9,7 @@ the transition ring; a transition whose oldest frame has been overwritten is nev
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -38,7 +39,10 @@ class SequenceSamples(NamedTuple):
 class _FrameStream:
     """One observation stream as a ring of frames per env; ``k`` frames (along axis 0) make one observation."""
 
-    def __init__(self, capacity: int, n_envs: int, obs_shape: tuple[int, ...], dtype: np.dtype, k: int) -> None:
+    def __init__(
+        self, capacity: int, n_envs: int, obs_shape: tuple[int, ...], dtype: np.dtype, k: int, is_image: bool
+    ) -> None:
+        self.is_image = is_image
         if obs_shape[0] % k:
             raise ValueError(f"frame_stack={k} does not divide the {obs_shape[0]} channels of observations {obs_shape}.")
         self.k = k
@@ -91,13 +95,11 @@ class _Store:
     ) -> None:
         self.capacity, self.n_envs = capacity, n_envs
         self.n_frame_slots = int(np.ceil(capacity * (1.0 + frame_overhead))) + frame_stack + 1
-        self.streams = {
-            key: _FrameStream(
-                self.n_frame_slots, n_envs, space.shape, space.dtype,
-                frame_stack if is_image_space(space, check_channels=False) else 1,
-            )
-            for key, space in subspaces.items()
-        }  # fmt: skip
+        self.streams = {}
+        for key, space in subspaces.items():
+            is_image = is_image_space(space, check_channels=False)
+            k = frame_stack if is_image else 1
+            self.streams[key] = _FrameStream(self.n_frame_slots, n_envs, space.shape, space.dtype, k, is_image)
         self.k_max = max(stream.k for stream in self.streams.values())
         self.actions = np.zeros((capacity, n_envs, action_dim), dtype=action_dtype)
         self.rewards = np.zeros((capacity, n_envs), dtype=np.float32)
@@ -348,30 +350,57 @@ class BOOSReplayBuffer(ReplayBuffer):
         samples_class = DictReplayBufferSamples if self.is_dict else ReplayBufferSamples
         return samples_class(current, actions[:, 0], following, terminals[:, 0:1], rewards)
 
-    def sample_sequences(self, batch_size: int, horizon: int) -> SequenceSamples:
+    def sample_sequences(
+        self, batch_size: int, horizon: int, image_transform: Callable[[th.Tensor], th.Tensor] | None = None
+    ) -> SequenceSamples:
         """``batch_size`` windows of ``horizon + 1`` consecutive observations, mixed by the same schedule.
 
         A window lies inside one episode (its last step may end it) and never crosses the write head or the end of
         the ring. The first ``floor(p(t) * batch_size)`` columns come from the demonstrations.
+
+        :param batch_size: windows per batch
+        :param horizon: transitions per window
+        :param image_transform: applied to the frames of each window of image streams before they are stacked,
+            ``(B, horizon + frame_stack, C, H, W) -> same`` (e.g. a random shift shared by a window's time steps)
         """
         if not isinstance(horizon, int) or horizon < 1:
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}.")
-        obs, actions, rewards, terminals = self._mixed_windows(batch_size, horizon)
+        obs, actions, rewards, terminals = self._mixed_windows(batch_size, horizon, image_transform)
         return SequenceSamples(obs, actions.transpose(0, 1), rewards.transpose(0, 1), terminals.transpose(0, 1))
 
-    def _mixed_windows(self, batch_size: int, horizon: int) -> tuple[TensorObs, th.Tensor, th.Tensor, th.Tensor]:
+    def _mixed_windows(
+        self, batch_size: int, horizon: int, image_transform: Callable[[th.Tensor], th.Tensor] | None = None
+    ) -> tuple[TensorObs, th.Tensor, th.Tensor, th.Tensor]:
         """Demo then online windows: time-major observations; batch-major actions, rewards and terminals."""
         n_offline, n_online = self._next_split(batch_size)
         parts = [self._online.window(*self._online.draw(n_online, horizon, "online"), horizon)]
         if n_offline:
             demo_starts = self._demo_store.draw(n_offline, horizon, "demonstration")
             parts.insert(0, self._demo_store.window(*demo_starts, horizon))
-        obs = {
-            key: stack_windows(self.to_torch(np.concatenate([p["frames"][key] for p in parts])), stream.k)
-            for key, stream in self._online.streams.items()
-        }
+        obs = {}
+        for key, stream in self._online.streams.items():
+            frames = self.to_torch(np.concatenate([p["frames"][key] for p in parts]))
+            if image_transform is not None and stream.is_image:
+                frames = image_transform(frames)
+            obs[key] = stack_windows(frames, stream.k)
         rest = (self.to_torch(np.concatenate([p[name] for p in parts])) for name in ("actions", "rewards", "terminals"))
         return (obs if self.is_dict else obs[None]), *rest
+
+    def sample_demonstrations(
+        self, batch_size: int, image_transform: Callable[[th.Tensor], th.Tensor] | None = None
+    ) -> tuple[TensorObs, th.Tensor]:
+        """``batch_size`` (observation, action) pairs from the demos only, for behaviour cloning; the schedule's
+        ``t`` does not advance."""
+        if self._demo_store is None:
+            raise ValueError("This buffer has no demonstrations to sample.")
+        window = self._demo_store.window(*self._demo_store.draw(batch_size, 1, "demonstration"), 1)
+        obs = {}
+        for key, stream in self._demo_store.streams.items():
+            frames = self.to_torch(window["frames"][key][:, : stream.k])  # the current observation's frames only
+            if image_transform is not None and stream.is_image:
+                frames = image_transform(frames)
+            obs[key] = stack_windows(frames, stream.k)[0]
+        return (obs if self.is_dict else obs[None]), self.to_torch(window["actions"][:, 0])
 
     def _next_split(self, batch_size: int) -> tuple[int, int]:
         p = float(self.schedule(self.n_sampled)) if self.demos is not None else 0.0
@@ -385,6 +414,10 @@ class BOOSReplayBuffer(ReplayBuffer):
     def valid_starts(self, horizon: int = 1) -> np.ndarray:
         """Boolean ``(buffer_size, n_envs)``: where an online window of ``horizon`` transitions may start."""
         return self._online.valid_starts(horizon)
+
+    def can_sample(self, horizon: int = 1) -> bool:
+        """Whether an online window of ``horizon`` transitions exists (a fresh or just-loaded buffer has none)."""
+        return bool(self._online.valid_starts(horizon).any())
 
     def to_torch(self, array: np.ndarray, copy: bool = False) -> th.Tensor:
         """The array as a tensor on the buffer's device (shares memory on the CPU: sampled arrays are fresh)."""

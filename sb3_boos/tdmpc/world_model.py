@@ -1,0 +1,177 @@
+"""TD-MPC's task-oriented latent dynamics model (TOLD): encoder h, dynamics d, reward R, twin Q and policy prior pi.
+
+Plain torch modules, no env or buffer inside. Shapes: observations ``(N, *obs_shape)`` (uint8 images are scaled
+here), latents ``(N, latent_dim)``, actions ``(N, action_dim)`` in [-1, 1].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch as th
+import torch.nn.functional as F
+from gymnasium import spaces
+from torch import nn
+
+# (channels, kernel, stride) of TD-MPC's pixel encoder: 84 px -> 32 x 3 x 3.
+REFERENCE_CNN = ((32, 7, 2), (32, 5, 2), (32, 3, 2), (32, 3, 2))
+
+
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
+    """Linear-ELU layers of the given hidden widths, then a linear output."""
+    layers, width = [], in_dim
+    for size in hidden:
+        layers += [nn.Linear(width, size), nn.ELU()]
+        width = size
+    return nn.Sequential(*layers, nn.Linear(width, out_dim))
+
+
+class PairLinear(nn.Module):
+    """Two independent linear layers applied as one batched matmul: ``(2, N, in) -> (2, N, out)``."""
+
+    def __init__(self, in_dim: int, out_dim: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(th.empty(2, in_dim, out_dim))
+        self.bias = nn.Parameter(th.zeros(2, 1, out_dim))
+        with th.no_grad():  # each member initialised as its own nn.Linear would be
+            for i in range(2):
+                self.weight[i] = nn.init.orthogonal_(th.empty(out_dim, in_dim)).T
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return th.baddbmm(self.bias, x.expand(2, *x.shape[-2:]) if x.dim() == 2 else x, self.weight)
+
+
+class PairLayerNorm(nn.Module):
+    """Layer norm with separate affine parameters for each member of a pair: ``(2, N, d)``."""
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(th.ones(2, 1, dim))
+        self.bias = nn.Parameter(th.zeros(2, 1, dim))
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return F.layer_norm(x, x.shape[-1:]) * self.weight + self.bias
+
+
+class TwinQ(nn.Module):
+    """Q1 and Q2, each Linear-LayerNorm-Tanh-Linear-ELU-Linear, evaluated together: ``(N, z + a) -> (2, N, 1)``."""
+
+    def __init__(self, in_dim: int, hidden: int) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            PairLinear(in_dim, hidden), PairLayerNorm(hidden), nn.Tanh(),
+            PairLinear(hidden, hidden), nn.ELU(), PairLinear(hidden, 1),
+        )  # fmt: skip
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return self.net(x)
+
+
+class PixelEncoder(nn.Module):
+    """Convolutions with ReLU, flattened, then a linear map to the latent: uint8 ``(N, C, H, W) -> (N, latent)``."""
+
+    def __init__(self, shape: tuple[int, ...], latent_dim: int, layers: Sequence[tuple[int, int, int]]) -> None:
+        super().__init__()
+        convs, channels = [], shape[0]
+        for out_channels, kernel, stride in layers:
+            convs += [nn.Conv2d(channels, out_channels, kernel, stride), nn.ReLU()]
+            channels = out_channels
+        self.convs = nn.Sequential(*convs, nn.Flatten())
+        try:
+            with th.no_grad():
+                n_features = self.convs(th.zeros(1, *shape)).shape[1]
+        except RuntimeError as error:
+            raise ValueError(
+                f"The convolutions {list(layers)} leave nothing of a {shape} image; use fewer or smaller."
+            ) from error
+        self.out = nn.Linear(n_features, latent_dim)
+
+    def forward(self, pixels: th.Tensor) -> th.Tensor:
+        return self.out(self.convs(pixels.float() / 255.0))
+
+
+class WorldModel(nn.Module):
+    """TOLD with TD-MPC's architecture and initialisation (orthogonal; reward and Q output layers zero).
+
+    :param observation_space: Box of pixels (uint8, channel-first) or of a state vector, or a Dict of ``pixels`` and
+        ``proprio`` (their embeddings are concatenated and projected to the latent)
+    :param action_dim: action size
+    :param latent_dim: size of z
+    :param mlp_dim: hidden width of dynamics, reward, policy and Q
+    :param enc_dim: hidden width of the state (and proprio) encoder
+    :param cnn_layers: ``(channels, kernel, stride)`` per convolution of the pixel encoder
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_dim: int,
+        latent_dim: int = 50,
+        mlp_dim: int = 512,
+        enc_dim: int = 256,
+        cnn_layers: Sequence[tuple[int, int, int]] = REFERENCE_CNN,
+    ) -> None:
+        super().__init__()
+        self.latent_dim, self.action_dim = latent_dim, action_dim
+        self.is_dict = isinstance(observation_space, spaces.Dict)
+        if self.is_dict:
+            self.pixel_encoder = PixelEncoder(observation_space["pixels"].shape, latent_dim, cnn_layers)
+            self.proprio_encoder = mlp(observation_space["proprio"].shape[0], [enc_dim], latent_dim)
+            self.fuse = nn.Linear(2 * latent_dim, latent_dim)
+        elif len(observation_space.shape) == 3:
+            self.pixel_encoder = PixelEncoder(observation_space.shape, latent_dim, cnn_layers)
+        else:
+            self.state_encoder = mlp(observation_space.shape[0], [enc_dim], latent_dim)
+        self.dynamics = mlp(latent_dim + action_dim, [mlp_dim, mlp_dim], latent_dim)
+        self.reward = mlp(latent_dim + action_dim, [mlp_dim, mlp_dim], 1)
+        self.policy = mlp(latent_dim, [mlp_dim, mlp_dim], action_dim)
+        self.q = TwinQ(latent_dim + action_dim, mlp_dim)
+        self.apply(_orthogonal_init)
+        for last in (self.reward[-1], self.q.net[-1]):
+            nn.init.zeros_(last.weight)
+            nn.init.zeros_(last.bias)
+
+    def encode(self, obs: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
+        """h(o): observation batch to latents ``(N, latent_dim)``."""
+        if self.is_dict:
+            z = th.cat([self.pixel_encoder(obs["pixels"]), self.proprio_encoder(obs["proprio"].float())], dim=-1)
+            return self.fuse(z)
+        if hasattr(self, "pixel_encoder"):
+            return self.pixel_encoder(obs)
+        return self.state_encoder(obs.float())
+
+    def encoder_parameters(self) -> list[nn.Parameter]:
+        """Parameters of h (pixel, state or proprio encoders and the fusion layer)."""
+        names = ("pixel_encoder", "proprio_encoder", "fuse", "state_encoder")
+        return [p for name in names if hasattr(self, name) for p in getattr(self, name).parameters()]
+
+    def next(self, z: th.Tensor, a: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """d(z, a) and R(z, a): next latent ``(N, latent)`` and predicted reward ``(N, 1)``."""
+        x = th.cat([z, a], dim=-1)
+        return self.dynamics(x), self.reward(x)
+
+    def pi(self, z: th.Tensor, std: float = 0.0, generator: th.Generator | None = None) -> th.Tensor:
+        """Policy prior: ``tanh(pi(z))`` plus Gaussian noise of ``std``, clamped to [-1, 1]: ``(N, action_dim)``."""
+        mu = th.tanh(self.policy(z))
+        if std > 0:
+            noise = th.randn(mu.shape, device=mu.device, generator=generator) * std
+            return (mu + noise).clamp(-1.0, 1.0)
+        return mu
+
+    def Q(self, z: th.Tensor, a: th.Tensor) -> th.Tensor:
+        """Both Q heads at once: ``(2, N, 1)``."""
+        return self.q(th.cat([z, a], dim=-1))
+
+    def track_q_grad(self, enable: bool) -> None:
+        """Freeze or unfreeze Q's parameters (the policy update must not move Q)."""
+        for p in self.q.parameters():
+            p.requires_grad_(enable)
+
+
+def _orthogonal_init(module: nn.Module) -> None:
+    if isinstance(module, nn.Linear):
+        nn.init.orthogonal_(module.weight)
+        nn.init.zeros_(module.bias)
+    elif isinstance(module, nn.Conv2d):
+        nn.init.orthogonal_(module.weight, nn.init.calculate_gain("relu"))
+        nn.init.zeros_(module.bias)
