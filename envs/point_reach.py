@@ -52,6 +52,10 @@ class PointReachEnv(gym.Env):
             raise ValueError(f"Invalid obs_mode={obs_mode!r}. Valid values: {', '.join(map(repr, POINT_REACH_OBS_MODES))}.")
         if image_size < 8 or frame_stack < 1:
             raise ValueError(f"image_size must be >= 8 and frame_stack >= 1, got {image_size} and {frame_stack}.")
+        self.init_kwargs = dict(
+            obs_mode=obs_mode, image_size=image_size, frame_stack=frame_stack, speed=speed, radius=radius,
+            min_start_distance=min_start_distance, dot_radius=dot_radius, fixed_target=fixed_target,
+        )  # fmt: skip
         self.obs_mode, self.image_size, self.frame_stack = obs_mode, image_size, frame_stack
         self.speed, self.radius, self.min_start_distance = speed, radius, min_start_distance
         self.dot_radius, self.fixed_target = dot_radius, fixed_target

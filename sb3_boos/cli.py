@@ -1,4 +1,4 @@
-"""``python -m sb3_boos <command>``: the library's command line."""
+"""``python -m sb3_boos <command>``: train, enjoy, figure1, plot, render-tasks."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_boos.contact_sheet import tile_rows, write_png
-from sb3_boos.envs import TASKS
+from sb3_boos.envs import HEADLINE_TASKS, TASKS
 
 
 def render_tasks(out: str, tasks: Sequence[str], n_frames: int, image_size: int, seed: int) -> None:
@@ -31,9 +31,65 @@ def render_tasks(out: str, tasks: Sequence[str], n_frames: int, image_size: int,
     print(f"wrote {path} ({len(tasks)} tasks)")
 
 
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("-conf", "--conf", default=None, help="hyperparameter YAML (rl-zoo format); default the shipped one")
+    parser.add_argument("--n-timesteps", type=int, default=None, help="agent steps (overrides the YAML)")
+    parser.add_argument("--device", default="auto")
+    parser.add_argument("--eval-freq", type=int, default=10_000, help="evaluate every N agent steps")
+    parser.add_argument("--eval-episodes", type=int, default=30, help="episodes per evaluation (sticky success)")
+    parser.add_argument("--checkpoint-freq", type=int, default=10_000, help="checkpoint every N agent steps")
+    parser.add_argument("--cpu-smoke", action="store_true", help="tiny networks and budget: the pipeline in minutes")
+
+
+def _run_kwargs(args: argparse.Namespace) -> dict:
+    kwargs = dict(conf=args.conf, cpu_smoke=args.cpu_smoke, device=args.device)
+    if args.n_timesteps is not None:
+        kwargs["overrides"] = {"n_timesteps": args.n_timesteps}
+    for flag, name, default in (("eval_freq", "eval_freq", 10_000), ("eval_episodes", "n_eval_episodes", 30),
+                                ("checkpoint_freq", "checkpoint_freq", 10_000)):  # fmt: skip
+        if getattr(args, flag) != default or not args.cpu_smoke:  # explicit flags win over the smoke preset
+            kwargs[name] = getattr(args, flag)
+    return kwargs
+
+
 def main(argv: Sequence[str] | None = None) -> None:
+    from sb3_boos.training import METHODS
+
     parser = argparse.ArgumentParser(prog="python -m sb3_boos", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
+
+    train = commands.add_parser("train", help="train one run (BOOS by default), with evaluations and checkpoints")
+    train.add_argument("--env", default="BOOS/mw-pick-place-v0")
+    train.add_argument("--method", default="boos", help=f"one of {', '.join(METHODS)}")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--log-folder", default="logs")
+    train.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue a run from its latest checkpoint")
+    _add_run_arguments(train)
+
+    enjoy = commands.add_parser("enjoy", help="play a trained model (and record a video)")
+    enjoy.add_argument("--env", required=True)
+    enjoy.add_argument("--model", required=True, help="a saved model (.zip)")
+    enjoy.add_argument("--episodes", type=int, default=3)
+    enjoy.add_argument("--video", default=None, help="MP4 file to write")
+    enjoy.add_argument("--seed", type=int, default=0)
+
+    fig = commands.add_parser("figure1", help="run the paper's grid: tasks x methods x seeds")
+    fig.add_argument("--tasks", default=",".join(f"BOOS/{t}-v0" for t in HEADLINE_TASKS))
+    fig.add_argument("--methods", default="bc,tdmpc-ft,boos")
+    fig.add_argument("--seeds", type=int, default=4)
+    fig.add_argument("--out", default="results")
+    fig.add_argument("--jobs", type=int, default=1, help="runs in parallel (local backend)")
+    fig.add_argument("--backend", default="local", help="local or ray")
+    fig.add_argument("--ray-address", default=None)
+    fig.add_argument("--cpus-per-run", type=float, default=1.0)
+    fig.add_argument("--gpus-per-run", type=float, default=0.0)
+    _add_run_arguments(fig)
+
+    plot = commands.add_parser("plot", help="draw Figure 1 from a results folder (rliable intervals)")
+    plot.add_argument("results")
+    plot.add_argument("--out", default=None, help="file stem (default RESULTS/figure1)")
+    plot.add_argument("--reps", type=int, default=2000, help="bootstrap repetitions")
+
     sheet = commands.add_parser("render-tasks", help="render a few frames of every task into one PNG")
     sheet.add_argument("--out", default="tasks.png", help="PNG file to write")
     sheet.add_argument("--tasks", default="all", help="comma-separated task names (e.g. mw-pick-place), or 'all'")
@@ -42,7 +98,37 @@ def main(argv: Sequence[str] | None = None) -> None:
     sheet.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
 
-    if args.command == "render-tasks":
+    try:
+        _dispatch(args, parser)
+    except (ValueError, FileNotFoundError) as error:  # bad input: one clear line, no traceback
+        parser.exit(2, f"error: {error}\n")
+
+
+def _dispatch(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    if args.command == "train":
+        from sb3_boos.training import make_config, resume, train
+
+        if args.resume:
+            print(f"run finished: {resume(args.resume, device=args.device)}")
+            return
+        config = make_config(args.env, args.method, seed=args.seed, log_folder=args.log_folder, **_run_kwargs(args))
+        print(f"run finished: {train(config)}")
+    elif args.command == "enjoy":
+        from sb3_boos.enjoy import enjoy
+
+        enjoy(args.env, args.model, args.episodes, args.video, args.seed)
+    elif args.command == "figure1":
+        from sb3_boos.figure1 import grid, run_grid
+
+        configs = grid(args.tasks.split(","), args.methods.split(","), args.seeds, args.out, **_run_kwargs(args))
+        run_grid(configs, args.jobs, args.backend, args.ray_address, args.cpus_per_run, args.gpus_per_run)
+        print(f"grid finished; draw it with: python -m sb3_boos plot {args.out}")
+    elif args.command == "plot":
+        from sb3_boos.plotting import plot_results
+
+        for path in plot_results(args.results, args.out, args.reps):
+            print(f"wrote {path}")
+    elif args.command == "render-tasks":
         tasks = list(TASKS) if args.tasks == "all" else args.tasks.split(",")
         unknown = [t for t in tasks if t not in TASKS]
         if unknown:

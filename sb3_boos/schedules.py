@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import ast
 import math
 
 
@@ -99,3 +100,30 @@ def split_batch(p: float, batch_size: int) -> tuple[int, int]:
     """Eq. (2): ``B_off = floor(p * B)`` and ``B_on = B - B_off``."""
     n_offline = math.floor(p * batch_size)
     return n_offline, batch_size - n_offline
+
+
+_SCHEDULES = {"exponential": ExponentialDecay, "linear": LinearDecay, "constant": Constant, "none": NoDemos}
+
+
+def parse_schedule(spec: str | OfflineSchedule) -> OfflineSchedule:
+    """A schedule from text, for YAML files: ``"exponential(alpha=0.75, beta=1e-6, p_min=0.25)"``,
+    ``"linear(0.75, 0.25, 50000)"``, ``"constant(0.5)"`` or ``"none"``; schedules pass through."""
+    if isinstance(spec, OfflineSchedule):
+        return spec
+    text = str(spec).strip()
+    name, _, rest = text.partition("(")
+    name = name.strip().lower()
+    if name not in _SCHEDULES or (rest and not rest.endswith(")")):
+        raise ValueError(f"Unknown offline schedule {spec!r}. Valid: {', '.join(f'{k}(...)' for k in _SCHEDULES)}.")
+    args, kwargs = [], {}
+    if rest[:-1].strip():
+        try:
+            call = ast.parse(f"f({rest[:-1]})", mode="eval").body
+            args = [ast.literal_eval(a) for a in call.args]
+            kwargs = {k.arg: ast.literal_eval(k.value) for k in call.keywords}
+        except (SyntaxError, ValueError) as error:
+            raise ValueError(f"Cannot read the arguments of the offline schedule {spec!r}: {error}.") from None
+    try:
+        return _SCHEDULES[name](*args, **kwargs)
+    except TypeError as error:
+        raise ValueError(f"Bad arguments for the offline schedule {spec!r}: {error}.") from None

@@ -36,3 +36,12 @@ def test_bad_keyword_lists_the_valid_ones():
 def test_unknown_id_is_an_error():
     with pytest.raises(gym.error.Error):
         gym.make("BOOS/mw-pick-plac-v0")
+
+
+def test_importing_the_envs_loads_neither_torch_nor_the_algorithm():
+    import subprocess
+    import sys
+
+    code = "import sys, sb3_boos.envs; print('torch' in sys.modules, 'stable_baselines3' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "False"]

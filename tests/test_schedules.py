@@ -65,3 +65,18 @@ def test_schedules_compare_and_print_by_value():
     assert ExponentialDecay() == ExponentialDecay(0.75, 1e-6, 0.25)
     assert ExponentialDecay() != Constant(0.75)
     assert repr(Constant(0.5)) == "Constant(p=0.5)"
+
+
+def test_schedules_parse_from_text():
+    from sb3_boos.schedules import parse_schedule
+
+    assert parse_schedule("exponential(alpha=0.75, beta=1e-6, p_min=0.25)") == ExponentialDecay()
+    assert parse_schedule("linear(0.5, 0.25, 100)") == LinearDecay(0.5, 0.25, 100)
+    assert parse_schedule("constant(0.5)") == Constant(0.5) and parse_schedule("none") == NoDemos()
+    assert parse_schedule(Constant(0.2)) == Constant(0.2)
+    with pytest.raises(ValueError, match="Unknown offline schedule 'cosine.1.'. Valid: exponential"):
+        parse_schedule("cosine(1)")
+    with pytest.raises(ValueError, match="alpha must be in"):
+        parse_schedule("exponential(alpha=2)")
+    with pytest.raises(ValueError, match="Bad arguments"):
+        parse_schedule("constant(q=1)")

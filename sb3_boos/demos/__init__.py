@@ -5,7 +5,14 @@
 wraps arrays of your own.
 """
 
-from sb3_boos.demos.collect import collect_expert_demos, load_demos, record_demos, shipped_demo_path, shipped_tasks
+from sb3_boos.demos.collect import (
+    collect_expert_demos,
+    demos_for_env,
+    load_demos,
+    record_demos,
+    shipped_demo_path,
+    shipped_tasks,
+)
 from sb3_boos.demos.container import Demonstrations, Episode
 from sb3_boos.demos.recording import DemoRecording, EpisodeRecording
 
@@ -15,6 +22,7 @@ __all__ = [
     "Episode",
     "EpisodeRecording",
     "collect_expert_demos",
+    "demos_for_env",
     "load_demos",
     "record_demos",
     "shipped_demo_path",

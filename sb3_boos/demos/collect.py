@@ -13,7 +13,8 @@ from tqdm.auto import tqdm
 
 from sb3_boos.demos.container import Demonstrations
 from sb3_boos.demos.experts import expert_for
-from sb3_boos.demos.recording import DemoRecording, EpisodeRecording, find_manipulation_env
+from sb3_boos.demos.recording import DemoRecording, EpisodeRecording, base_env, find_manipulation_env
+from sb3_boos.envs import ManipulationEnv, PointReachEnv
 
 
 def _versions() -> dict[str, str]:
@@ -186,3 +187,15 @@ def _stack_observations(rows: list[Any]) -> np.ndarray | dict[str, np.ndarray]:
     if isinstance(rows[0], dict):
         return {key: np.stack([row[key] for row in rows]) for key in rows[0]}
     return np.stack(rows)
+
+
+def demos_for_env(env: Any, n: int) -> Demonstrations:
+    """``n`` expert demos fitting ``env``: the shipped recordings of a ``BOOS/mw-*`` or ``BOOS/adroit-*`` task, or
+    fresh rollouts of the scripted expert of ``BOOS/point-reach-v0``."""
+    base = base_env(env)
+    if isinstance(base, ManipulationEnv):
+        return load_demos(env, n)
+    if isinstance(base, PointReachEnv):
+        expert_env = gym.make("BOOS/point-reach-v0", **base.init_kwargs)
+        return record_demos(lambda obs: expert_env.unwrapped.expert_action(), expert_env, n, seed=0)
+    raise TypeError(f"No expert demos are known for {type(base).__name__}; pass demos=Demonstrations(...) instead.")

@@ -164,13 +164,18 @@ def _checksum(arrays: dict[str, np.ndarray]) -> str:
     return digest.hexdigest()
 
 
+def base_env(env: Any) -> gym.Env:
+    """The unwrapped env inside a made env, a wrapper stack or a VecEnv (its first env)."""
+    while hasattr(env, "venv"):  # VecEnv wrappers
+        env = env.venv
+    if hasattr(env, "envs"):  # DummyVecEnv
+        env = env.envs[0]
+    return getattr(env, "unwrapped", env)
+
+
 def find_manipulation_env(env: Any) -> ManipulationEnv:
     """The ``ManipulationEnv`` inside a made env, a wrapper stack or a VecEnv (its first env)."""
-    if hasattr(env, "envs"):  # DummyVecEnv and friends
-        env = env.envs[0]
-    elif hasattr(env, "venv"):  # VecEnv wrappers
-        return find_manipulation_env(env.venv)
-    base = getattr(env, "unwrapped", env)
+    base = base_env(env)
     if not isinstance(base, ManipulationEnv):
         raise TypeError(
             f"Demo recordings render only in sb3_boos envs (BOOS/mw-... or BOOS/adroit-...), got {type(base).__name__}. "

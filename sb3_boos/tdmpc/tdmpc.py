@@ -19,8 +19,9 @@ from stable_baselines3.common.utils import configure_logger
 
 from sb3_boos.bc import behaviour_cloning
 from sb3_boos.buffers import BOOSReplayBuffer
+from sb3_boos.demos.collect import demos_for_env
 from sb3_boos.demos.container import Demonstrations
-from sb3_boos.schedules import OfflineSchedule
+from sb3_boos.schedules import OfflineSchedule, parse_schedule
 from sb3_boos.tdmpc.augmentation import random_shift
 from sb3_boos.tdmpc.policies import CnnPolicy, MlpPolicy, MultiInputPolicy, TDMPCPolicy
 
@@ -44,7 +45,8 @@ class TDMPC_BOOS(OffPolicyAlgorithm):
 
     :param policy: ``"MlpPolicy"`` (state), ``"CnnPolicy"`` (pixels), ``"MultiInputPolicy"`` (pixels + proprio)
     :param env: the environment (an id, an env or a VecEnv)
-    :param demos: demonstrations (``sb3_boos.demos.load_demos(env)``), a path to saved ``Demonstrations``, or None
+    :param demos: demonstrations (``sb3_boos.demos.load_demos(env)``), a path to saved ``Demonstrations``, a number of
+        the env's expert demos to load (``sb3_boos.demos.demos_for_env``), or None
     :param learning_rate: Adam learning rate; default 3e-4 for pixels, 1e-3 for states
     :param buffer_size: online replay capacity (transitions)
     :param learning_starts: seeding steps before planning and updates start
@@ -62,7 +64,8 @@ class TDMPC_BOOS(OffPolicyAlgorithm):
     :param target_update_interval: updates between EMA steps of the target
     :param std_schedule: ``(start, end, steps)``: the planner's std floor over environment steps
     :param horizon_schedule: ``(start, end, steps)``: the planning horizon over environment steps
-    :param offline_schedule: the demo share p(t) (``sb3_boos.schedules``); default ``ExponentialDecay()`` with demos
+    :param offline_schedule: the demo share p(t) (``sb3_boos.schedules``, or its text form such as
+        ``"exponential(alpha=0.75, beta=1e-6, p_min=0.25)"``); default ``ExponentialDecay()`` with demos
     :param bc_steps: BC gradient steps; default ``2 * n_demo_transitions`` (MoDem's 2 x demos x episode length)
     :param bc_learning_rate: BC learning rate
     :param seed_policy: actions during the seeding steps: ``"prior"`` (the BC policy plus ``min_std`` noise, MoDem;
@@ -92,7 +95,7 @@ class TDMPC_BOOS(OffPolicyAlgorithm):
         self,
         policy: str | type[TDMPCPolicy],
         env: GymEnv | str,
-        demos: Demonstrations | str | Path | None = None,
+        demos: Demonstrations | str | Path | int | None = None,
         learning_rate: float | Schedule | None = None,
         buffer_size: int = 1_000_000,
         learning_starts: int = 5000,
@@ -110,7 +113,7 @@ class TDMPC_BOOS(OffPolicyAlgorithm):
         target_update_interval: int = 2,
         std_schedule: tuple[float, float, int] = (0.5, 0.05, 25_000),
         horizon_schedule: tuple[float, float, int] = (1, 5, 25_000),
-        offline_schedule: OfflineSchedule | None = None,
+        offline_schedule: OfflineSchedule | str | None = None,
         bc_steps: int | None = None,
         bc_learning_rate: float = 3e-4,
         seed_policy: str = "prior",
@@ -152,7 +155,8 @@ class TDMPC_BOOS(OffPolicyAlgorithm):
             raise ValueError(f"Invalid seed_policy={seed_policy!r}. Valid values: {', '.join(map(repr, SEED_POLICIES))}.")
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}.")
-        pixels = self.observation_space is not None and not _is_state_space(self.observation_space)
+        space = getattr(self, "observation_space", None)  # None when loading without an env
+        pixels = space is not None and not _is_state_space(space)
         if learning_rate is None:
             self.learning_rate = 3e-4 if pixels else 1e-3
         if batch_size is None:
@@ -178,6 +182,10 @@ class TDMPC_BOOS(OffPolicyAlgorithm):
     # --- Set-up --------------------------------------------------------------------------------------------------
 
     def _setup_model(self) -> None:
+        if isinstance(self.demos, int) and not isinstance(self.demos, bool):  # "demos: 5" in a YAML file
+            self.demos = demos_for_env(self.env, self.demos)
+        if isinstance(self.offline_schedule, str):
+            self.offline_schedule = parse_schedule(self.offline_schedule)
         frame_stack = self.frame_stack if self.frame_stack is not None else self._env_frame_stack()
         self.replay_buffer_kwargs = {
             **self.replay_buffer_kwargs,
@@ -207,6 +215,11 @@ class TDMPC_BOOS(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer", "policy.pi_optimizer"], []
+
+    def load_replay_buffer(self, path: str | Path, truncate_last_traj: bool = True) -> None:
+        """SB3's ``load_replay_buffer``; the demos saved inside the buffer become the model's demos again."""
+        super().load_replay_buffer(path, truncate_last_traj)
+        self.demos = self.replay_buffer.demos
 
     # --- BC initialisation ---------------------------------------------------------------------------------------
 

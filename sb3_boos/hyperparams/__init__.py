@@ -1,0 +1,1 @@
+"""Shipped hyperparameter files (rl-baselines3-zoo format)."""

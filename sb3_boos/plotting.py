@@ -1,0 +1,101 @@
+"""Figure 1: success rate against environment steps, one panel per task, mean and 95% CI over seeds (rliable)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from sb3_boos.training import read_evaluations
+
+METHOD_LABELS = {"bc": "BC only", "tdmpc-ft": "TD-MPC fine-tuning", "boos": "BOOS (ours)", "tdmpc": "TD-MPC"}
+
+
+def collect_curves(results: str | Path) -> dict[str, dict[str, dict[int, np.ndarray]]]:
+    """``{env: {method: {seed: (n_evals, 2) array of (timesteps, success_rate)}}}`` from a results folder."""
+    curves: dict[str, dict[str, dict[int, np.ndarray]]] = {}
+    for csv_path in sorted(Path(results).glob("*/*/seed_*/evaluations.csv")):
+        env, method, seed = csv_path.parts[-4], csv_path.parts[-3], int(csv_path.parts[-2].split("_")[1])
+        rows = read_evaluations(csv_path)
+        if rows:
+            curves.setdefault(env, {}).setdefault(method, {})[seed] = np.array(
+                [(row["timesteps"], row["success_rate"]) for row in rows]
+            )
+    if not curves:
+        raise FileNotFoundError(f"No <env>/<method>/seed_<n>/evaluations.csv under {results}.")
+    return curves
+
+
+def interval_estimates(scores: np.ndarray, reps: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    """Mean over seeds and its 95% stratified-bootstrap interval, per step: scores ``(seeds, steps)`` ->
+    ``(steps,)``, ``(2, steps)``."""
+    from rliable import library as rly
+
+    estimates, intervals = rly.get_interval_estimates(
+        {"x": scores[:, None, :]}, lambda s: s[:, 0, :].mean(axis=0), reps=reps, confidence_interval_size=0.95
+    )
+    return estimates["x"], intervals["x"]
+
+
+def final_aggregates(curves: dict, reps: int = 2000) -> dict[str, dict[str, float]]:
+    """IQM and mean of the final success rate over all tasks and seeds, with 95% intervals, per method."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    methods = sorted({m for per_env in curves.values() for m in per_env})
+    score_dict = {}
+    for method in methods:
+        envs = [env for env in curves if method in curves[env]]
+        n_seeds = min(len(curves[env][method]) for env in envs)
+        score_dict[method] = np.array(
+            [[sorted(curves[env][method].items())[s][1][-1, 1] for env in envs] for s in range(n_seeds)]
+        )
+    aggregate = lambda x: np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])  # noqa: E731
+    estimates, intervals = rly.get_interval_estimates(score_dict, aggregate, reps=reps)
+    return {
+        m: {"iqm": float(estimates[m][0]), "iqm_ci": intervals[m][:, 0].tolist(),
+            "mean": float(estimates[m][1]), "mean_ci": intervals[m][:, 1].tolist()}
+        for m in methods
+    }  # fmt: skip
+
+
+def plot_results(results: str | Path, out: str | Path | None = None, reps: int = 2000) -> list[Path]:
+    """Draw ``figure1.png`` and ``figure1.pdf`` (and ``aggregates.json``) for a results folder; returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = collect_curves(results)
+    out = Path(out) if out is not None else Path(results) / "figure1"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    envs = sorted(curves)
+    figure, axes = plt.subplots(1, len(envs), figsize=(4 * len(envs), 3.4), squeeze=False)
+    for axis, env in zip(axes[0], envs):
+        x_max = max(c[-1, 0] for runs in curves[env].values() for c in runs.values())
+        for method, runs in sorted(curves[env].items(), key=lambda kv: list(METHOD_LABELS).index(kv[0])
+                                   if kv[0] in METHOD_LABELS else 99):  # fmt: skip
+            n_steps = min(len(c) for c in runs.values())
+            steps = next(iter(runs.values()))[:n_steps, 0]
+            scores = np.stack([c[:n_steps, 1] for c in runs.values()])
+            mean, interval = interval_estimates(scores, reps)
+            label = f"{METHOD_LABELS.get(method, method)} ({len(runs)} seeds)"
+            if n_steps == 1:  # BC only is evaluated once: a flat line over the run length
+                steps, mean, interval = np.array([0, x_max]), np.repeat(mean, 2), np.repeat(interval, 2, axis=1)
+            (line,) = axis.plot(steps, mean, label=label)
+            axis.fill_between(steps, interval[0], interval[1], color=line.get_color(), alpha=0.2)
+        axis.set_title(env.replace("BOOS_", "").replace("-v0", ""))
+        axis.set_xlabel("environment steps")
+        axis.set_ylim(-0.02, 1.02)
+        axis.grid(alpha=0.3)
+    axes[0][0].set_ylabel("success rate")
+    axes[0][-1].legend(loc="best", fontsize=8)
+    figure.tight_layout()
+    paths = [out.with_suffix(".png"), out.with_suffix(".pdf")]
+    for path in paths:
+        figure.savefig(path, dpi=150)
+    plt.close(figure)
+    aggregates = out.with_name("aggregates.json")
+    aggregates.write_text(json.dumps(final_aggregates(curves, reps), indent=2))
+    return [*paths, aggregates]

@@ -1,0 +1,49 @@
+import json
+
+import numpy as np
+import pytest
+
+from sb3_boos.cli import main as cli
+from sb3_boos.plotting import collect_curves, interval_estimates
+from sb3_boos.training import append_evaluation
+
+
+def synthetic_results(root, tasks=("BOOS_mw-pick-place-v0", "BOOS_adroit-door-v0"), seeds=3):
+    rng = np.random.default_rng(0)
+    for task in tasks:
+        for method, level in (("boos", 0.8), ("tdmpc-ft", 0.3)):
+            for seed in range(seeds):
+                folder = root / task / method / f"seed_{seed}"
+                folder.mkdir(parents=True)
+                for step in (1000, 2000, 3000):
+                    append_evaluation(folder / "evaluations.csv", step, level * step / 3000 + rng.uniform(0, 0.1), 0, 30)
+        folder = root / task / "bc" / "seed_0"
+        folder.mkdir(parents=True)
+        append_evaluation(folder / "evaluations.csv", 0, 0.1, 0, 30)
+
+
+def test_plot_draws_one_panel_per_task_with_intervals(tmp_path, capsys):
+    synthetic_results(tmp_path)
+    cli(["plot", str(tmp_path), "--reps", "200"])
+    png, pdf = tmp_path / "figure1.png", tmp_path / "figure1.pdf"
+    assert png.stat().st_size > 10_000 and pdf.stat().st_size > 1000
+    aggregates = json.loads((tmp_path / "aggregates.json").read_text())
+    assert aggregates["boos"]["iqm"] > aggregates["tdmpc-ft"]["iqm"]
+    low, high = aggregates["boos"]["mean_ci"]
+    assert low <= aggregates["boos"]["mean"] <= high
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_curves_and_intervals():
+    scores = np.array([[0.0, 0.5, 1.0], [0.2, 0.7, 1.0], [0.1, 0.6, 1.0]])
+    mean, interval = interval_estimates(scores, reps=300)
+    np.testing.assert_allclose(mean, scores.mean(axis=0))
+    assert interval.shape == (2, 3) and (interval[0] <= mean + 1e-9).all() and (interval[1] >= mean - 1e-9).all()
+
+
+def test_empty_results_folder_is_a_clear_error(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        cli(["plot", str(tmp_path)])
+    assert "No <env>/<method>/seed_<n>/evaluations.csv under" in capsys.readouterr().err
+    with pytest.raises(FileNotFoundError):
+        collect_curves(tmp_path)
