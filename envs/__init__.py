@@ -3,10 +3,10 @@
 Importing this package registers the ids; it needs no torch and no part of the algorithm.
 """
 
-import os
+from sb3_boos.envs.gl_backend import import_mujoco
 
-# The renderer backend is chosen when mujoco is first imported, so this must come before it.
-os.environ.setdefault("MUJOCO_GL", "egl")
+# The renderer backend is chosen when mujoco is first imported, so this must come before any other import of it.
+import_mujoco()
 
 from sb3_boos.envs.manipulation_env import OBS_MODES, REWARD_MODES, ManipulationEnv, stack_frames  # noqa: E402
 from sb3_boos.envs.point_reach import PointReachEnv  # noqa: E402

@@ -8,11 +8,11 @@ convolutional encoder.
 from __future__ import annotations
 
 import atexit
-import os
 import weakref
 
 import mujoco
 import numpy as np
+from sb3_boos.envs.gl_backend import renderer_error_hint
 
 # Enough to restore everything a camera can see, including the mocap-driven Sawyer hand.
 SIM_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT
@@ -23,17 +23,6 @@ def get_sim_state(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     state = np.empty(mujoco.mj_stateSize(model, SIM_STATE_SPEC), dtype=np.float64)
     mujoco.mj_getState(model, data, state, SIM_STATE_SPEC)
     return state
-
-
-def renderer_error_hint() -> str:
-    """What to set or install when no OpenGL context can start."""
-    backend = os.environ.get("MUJOCO_GL", "")
-    return (
-        f"MuJoCo could not start an offscreen OpenGL context (MUJOCO_GL={backend!r}). "
-        "Set MUJOCO_GL=egl (needs the system package libegl1, e.g. `apt-get install libegl1 libgl1-mesa-dri`) "
-        "or MUJOCO_GL=osmesa (needs libosmesa6) before importing mujoco or sb3_boos. "
-        "Use obs_mode='state' to run without rendering."
-    )
 
 
 class FastRenderer:

@@ -34,3 +34,19 @@ def test_expensive_effects_are_off():
     assert not renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW]
     assert not renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION]
     env.close()
+
+
+def test_mujoco_gl_defaults_to_egl_and_a_choice_is_kept():
+    import os
+    import subprocess
+    import sys
+
+    code = "import os, sb3_boos.envs; print(os.environ['MUJOCO_GL'])"
+    environ = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    assert subprocess.run([sys.executable, "-c", code], env=environ, capture_output=True, text=True).stdout.strip() == "egl"
+    environ["MUJOCO_GL"] = "osmesa"
+    result = subprocess.run([sys.executable, "-c", code], env=environ, capture_output=True, text=True)
+    if result.returncode == 0:  # OSMesa is installed here: the user's choice is kept
+        assert result.stdout.strip() == "osmesa"
+    else:  # it is not: the error names both backends and the missing package
+        assert "MUJOCO_GL='osmesa'" in result.stderr and "libosmesa6" in result.stderr and "MUJOCO_GL=egl" in result.stderr
