@@ -6,7 +6,7 @@ Adroit's truncate at 200 (hammer needs 250). Our env owns seeding, action repeat
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -31,7 +31,22 @@ class Simulator(Protocol):
         """The robot's own state (no object or goal), float64 ``(proprio_dim,)``."""
 
 
-class MetaWorldSim:
+class _SuiteSim:
+    """Reset and step through a suite env held in ``self._env`` (set by the subclass)."""
+
+    _env: Any
+
+    def reset(self, np_random: np.random.Generator) -> np.ndarray:
+        self._env.np_random = np_random  # the suite env draws its scene from our seeded generator
+        obs, _ = self._env.reset()
+        return obs
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool]:
+        obs, reward, _, _, info = self._env.step(action)
+        return obs, float(reward), bool(info["success"])
+
+
+class MetaWorldSim(_SuiteSim):
     """A Meta-World v3 task with a fresh scene at every reset, drawn from the generator it is given.
 
     :param task: Meta-World task name without version, e.g. ``"pick-place"``
@@ -60,20 +75,11 @@ class MetaWorldSim:
         self.data = env.data
         self.action_dim = int(env.action_space.shape[0])
 
-    def reset(self, np_random: np.random.Generator) -> np.ndarray:
-        self._env.np_random = np_random
-        obs, _ = self._env.reset()
-        return obs
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool]:
-        obs, reward, _, _, info = self._env.step(action)
-        return obs, float(reward), bool(info["success"])
-
     def proprio(self, state_obs: np.ndarray) -> np.ndarray:
         return state_obs[: self.proprio_dim].copy()
 
 
-class AdroitSim:
+class AdroitSim(_SuiteSim):
     """A gymnasium-robotics Adroit hand task (door, hammer, pen, relocate) without its time limit.
 
     :param task: ``"door"``, ``"hammer"``, ``"pen"`` or ``"relocate"``
@@ -101,15 +107,6 @@ class AdroitSim:
         # The joints driven by actuators are the arm and hand; the object's joints are not among them.
         self._hand_qpos = self.model.jnt_qposadr[self.model.actuator_trnid[:, 0]]
         self.proprio_dim = len(self._hand_qpos)
-
-    def reset(self, np_random: np.random.Generator) -> np.ndarray:
-        self._env.np_random = np_random
-        obs, _ = self._env.reset()
-        return obs
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool]:
-        obs, reward, _, _, info = self._env.step(action)
-        return obs, float(reward), bool(info["success"])
 
     def proprio(self, state_obs: np.ndarray) -> np.ndarray:
         return self.data.qpos[self._hand_qpos].copy()

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import ast
-import zipfile
-import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
+
+from sb3_boos.demos.npz_files import read_npz, write_npz_atomically
 
 Observation = np.ndarray | dict[str, np.ndarray]
 
@@ -144,31 +144,23 @@ class Demonstrations:
             arrays[f"{i}/rewards"] = episode.rewards
             arrays[f"{i}/terminated"] = np.array(episode.terminated)
         arrays["metadata"] = np.array(repr(self.metadata))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(path.name + ".partial.npz")
-        np.savez_compressed(temporary, **arrays)
-        temporary.replace(path)
-        return path
+        return write_npz_atomically(path, arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> Demonstrations:
         """Read a file written by :meth:`save`; a truncated or foreign file raises a ``ValueError``."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"No demonstrations file at {path}.")
+        data = read_npz(path, "demonstrations")
+        if str(data.get("format", "")) != "sb3_boos.Demonstrations/1":
+            raise ValueError(f"{path} is not a file written by Demonstrations.save.")
         try:
-            with np.load(path, allow_pickle=False) as data:
-                if "format" not in data or str(data["format"]) != "sb3_boos.Demonstrations/1":
-                    raise ValueError(f"{path} is not a file written by Demonstrations.save.")
-                n_episodes = int(data["n_episodes"])
-                observations, actions, rewards, terminated = [], [], [], []
-                for i in range(n_episodes):
-                    keys = [k for k in data.files if k.startswith(f"{i}/obs/")]
-                    observations.append({k.split("/", 2)[2]: data[k] for k in keys} if keys else data[f"{i}/obs"])
-                    actions.append(data[f"{i}/actions"])
-                    rewards.append(data[f"{i}/rewards"])
-                    terminated.append(bool(data[f"{i}/terminated"]))
-                metadata = ast.literal_eval(str(data["metadata"]))
-        except (zipfile.BadZipFile, zlib.error, EOFError, KeyError, OSError, SyntaxError) as error:
-            raise ValueError(f"The demonstrations file {path} is truncated or corrupted ({error}).") from error
+            observations, actions, rewards, terminated = [], [], [], []
+            for i in range(int(data["n_episodes"])):
+                keys = [k for k in data if k.startswith(f"{i}/obs/")]
+                observations.append({k.split("/", 2)[2]: data[k] for k in keys} if keys else data[f"{i}/obs"])
+                actions.append(data[f"{i}/actions"])
+                rewards.append(data[f"{i}/rewards"])
+                terminated.append(bool(data[f"{i}/terminated"]))
+            metadata = ast.literal_eval(str(data["metadata"]))
+        except (KeyError, SyntaxError) as error:
+            raise ValueError(f"The demonstrations file {path} is incomplete ({error}).") from error
         return cls(observations, actions, rewards, terminated, metadata)

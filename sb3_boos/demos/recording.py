@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import ast
 import hashlib
-import zipfile
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_boos.demos.container import Demonstrations
+from sb3_boos.demos.npz_files import read_npz, write_npz_atomically
 from sb3_boos.envs import ManipulationEnv, stack_frames
 from sb3_boos.envs.manipulation_env import SCENE_FIELDS
 
@@ -75,23 +74,12 @@ class DemoRecording:
             arrays.update({f"{i}/{name}": getattr(episode, name) for name in _EPISODE_ARRAYS})
         arrays["format"] = np.array(FORMAT)
         arrays["checksum"] = np.array(_checksum(arrays))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(path.name + ".partial.npz")
-        np.savez_compressed(temporary, **arrays)
-        temporary.replace(path)
-        return path
+        return write_npz_atomically(path, arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> DemoRecording:
         """Read a recording; a truncated, corrupted or foreign file raises a ``ValueError`` (nothing is half-loaded)."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"No demo recording at {path}.")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
-        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as error:
-            raise ValueError(f"The demo recording {path} is truncated or corrupted ({error}).") from error
+        arrays = read_npz(path, "demo recording")
         if str(arrays.get("format", "")) != FORMAT:
             raise ValueError(f"{path} is not a demo recording of format {FORMAT!r}.")
         stored = str(arrays.pop("checksum", ""))
