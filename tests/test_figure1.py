@@ -27,9 +27,9 @@ def test_bad_grid_input_fails_before_any_run(tmp_path):
         run_grid([], backend="slurm")
 
 
-def test_ray_backend_in_local_mode(tmp_path):
+def test_ray_backend_on_a_local_cluster(tmp_path):
     ray = pytest.importorskip("ray", reason="Ray is an optional extra (pip install sb3-boos[ray])")
-    ray.init(local_mode=True, num_cpus=1, include_dashboard=False)
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)  # Ray >= 2.40 has no local_mode
     try:
         configs = grid(["BOOS/point-reach-v0"], ["bc"], 1, tmp_path, cpu_smoke=True)
         run_grid(configs, backend="ray")
