@@ -1,0 +1,55 @@
+"""Success rate of BOOS and of plain TD-MPC on ``BOOS/point-reach-v0`` after the same small budget, per seed.
+
+Usage: ``python benchmarks/point_reach_learning.py [--seeds 0,1,2] [--episodes 20]``. Uses the shipped
+``BOOS/point-reach-v0`` hyperparameters (1,200 agent steps, 5 scripted-expert demos for BOOS), evaluates
+deterministic plans on fixed evaluation seeds and prints a Markdown table. ``tests/test_learning.py`` asserts seed 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_boos.hyperparams_io import algorithm_kwargs, load_hyperparams
+from sb3_boos.tdmpc.tdmpc import TDMPC_BOOS
+
+
+def train_and_evaluate(with_demos: bool, seed: int = 0, episodes: int = 20) -> float:
+    """Train on point-reach with the shipped hyperparameters (demos or none) and return the success rate."""
+    hyperparams = load_hyperparams("BOOS/point-reach-v0")
+    kwargs = algorithm_kwargs(hyperparams)
+    if not with_demos:
+        kwargs["demos"] = None
+    env = gym.make("BOOS/point-reach-v0")
+    model = TDMPC_BOOS(hyperparams["policy"], env, seed=seed, **kwargs)
+    model.learn(hyperparams["n_timesteps"])
+    successes = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=10_000 + episode)
+        start, done, info = True, False, {}
+        while not done:
+            action, _ = model.predict(obs, episode_start=np.array([start]), deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            start, done = False, terminated or truncated
+        successes.append(info["is_success"])
+    return float(np.mean(successes))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seeds", default="0,1,2")
+    parser.add_argument("--episodes", type=int, default=20)
+    args = parser.parse_args()
+    print("| seed | BOOS, 5 demos | TD-MPC, no demos | seconds |\n| --- | --- | --- | --- |")
+    for seed in map(int, args.seeds.split(",")):
+        start = time.perf_counter()
+        boos = train_and_evaluate(True, seed, args.episodes)
+        plain = train_and_evaluate(False, seed, args.episodes)
+        print(f"| {seed} | {boos:.0%} | {plain:.0%} | {time.perf_counter() - start:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
