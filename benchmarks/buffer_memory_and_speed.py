@@ -1,8 +1,8 @@
 """BOOSReplayBuffer: bytes per stored transition and sampling time at the paper's pixel setting.
 
 Usage: ``python benchmarks/buffer_memory_and_speed.py [--transitions 100000]``. Fills the buffer with synthetic
-84 px frames (episodes of 100 steps, frame stack 3), then times ``sample_sequences(256, 5)`` and ``sample(256)``
-(median of 20 calls, CPU tensors), and compares the memory with SB3's own ``ReplayBuffer``.
+84 px frames (episodes of 100 steps, frame stack 3), then times one ``add`` followed by ``sample_sequences(256, 5)``
+or ``sample(256)`` (median of 20 calls, CPU tensors), and compares the memory with SB3's own ``ReplayBuffer``.
 """
 
 from __future__ import annotations
@@ -50,8 +50,16 @@ def main() -> None:
     print(f"bytes per transition: {per_transition:.0f} = {per_transition / frame:.3f} x one 3x84x84 frame")
     print(f"SB3 ReplayBuffer: {2 * 9 * 84 * 84} bytes per transition (obs + next_obs, 3 frames each) = 6 frames")
     print(f"add: {add_us:.0f} us per transition")
-    print(f"sample_sequences(256, horizon=5): {median_ms(lambda: buffer.sample_sequences(256, 5)):.1f} ms")
-    print(f"sample(256): {median_ms(lambda: buffer.sample(256)):.1f} ms")
+
+    def step_then(sample):  # as in training: one new transition before every batch, so nothing stays cached
+        def run():
+            buffer.add(obs, next_obs, np.zeros((1, 4)), np.zeros(1), np.array([False]), [{}])
+            sample()
+
+        return run
+
+    print(f"add + sample_sequences(256, horizon=5): {median_ms(step_then(lambda: buffer.sample_sequences(256, 5))):.1f} ms")
+    print(f"add + sample(256): {median_ms(step_then(lambda: buffer.sample(256))):.1f} ms")
 
 
 if __name__ == "__main__":

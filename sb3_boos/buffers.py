@@ -110,9 +110,12 @@ class _Store:
         self.episode_counter = np.zeros(n_envs, dtype=np.int64)
         self.episode_open = np.zeros(n_envs, dtype=bool)
         self.pos, self.full = 0, False
+        self._writes = 0  # bumps on every change, so that valid_starts is computed once per change and horizon
+        self._valid_cache: tuple[int, int, np.ndarray] | None = None
 
     def add(self, obs: list[dict], next_obs: list[dict], action, reward, done, terminal) -> None:
         """Store one transition per env; ``obs[e]`` and ``next_obs[e]`` map stream keys to arrays."""
+        self._writes += 1
         for env in range(self.n_envs):
             head = self.frames_written[env] - 1
             continues = self.episode_open[env] and all(
@@ -137,6 +140,7 @@ class _Store:
             self.full, self.pos = True, 0
 
     def clear(self) -> None:
+        self._writes += 1
         self.pos, self.full = 0, False
         self.frames_written[:] = 0
         self.episode_open[:] = False
@@ -146,7 +150,15 @@ class _Store:
         return self.capacity if self.full else self.pos
 
     def valid_starts(self, horizon: int) -> np.ndarray:
-        """Boolean ``(capacity, n_envs)``: where a window of ``horizon`` consecutive transitions may start."""
+        """Boolean ``(capacity, n_envs)``: where a window of ``horizon`` consecutive transitions may start (read-only)."""
+        if self._valid_cache is not None and self._valid_cache[:2] == (self._writes, horizon):
+            return self._valid_cache[2]
+        valid = self._compute_valid_starts(horizon)
+        valid.flags.writeable = False
+        self._valid_cache = (self._writes, horizon, valid)
+        return valid
+
+    def _compute_valid_starts(self, horizon: int) -> np.ndarray:
         valid = np.zeros((self.capacity, self.n_envs), dtype=bool)
         n_windows = self.capacity - horizon + 1  # no window wraps around the end of the ring
         if n_windows <= 0:
@@ -292,6 +304,7 @@ class BOOSReplayBuffer(ReplayBuffer):
     def pos(self, value: int) -> None:
         if "_online" in self.__dict__:
             self._online.pos = value
+            self._online._writes += 1
 
     @property
     def full(self) -> bool:
@@ -301,6 +314,7 @@ class BOOSReplayBuffer(ReplayBuffer):
     def full(self, value: bool) -> None:
         if "_online" in self.__dict__:
             self._online.full = value
+            self._online._writes += 1
 
     # --- Writing -------------------------------------------------------------------------------------------------
 

@@ -283,3 +283,16 @@ def test_callback_refuses_another_buffer():
     model = SAC("MlpPolicy", gym.make("Pendulum-v1"), learning_starts=5, buffer_size=100)
     with pytest.raises(TypeError, match="needs replay_buffer_class=BOOSReplayBuffer"):
         model.learn(10, callback=OfflineRatioCallback())
+
+
+def test_valid_windows_follow_every_change_of_the_buffer():
+    buffer = BOOSReplayBuffer(100, VECTOR, ACTION, device="cpu")
+    fill(buffer, [4])
+    first = buffer.valid_starts(2).sum()
+    assert buffer.valid_starts(2) is buffer.valid_starts(2), "computed once per change"
+    fill(buffer, [4])
+    assert buffer.valid_starts(2).sum() > first
+    buffer.pos = 2  # SB3 code may move the head itself
+    assert buffer.valid_starts(2)[:, 0].tolist()[:3] == [True, False, False]
+    buffer.reset()
+    assert not buffer.can_sample(1)
