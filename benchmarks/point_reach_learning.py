@@ -12,10 +12,10 @@ import argparse
 import time
 
 import gymnasium as gym
-import numpy as np
 
 from sb3_boos.hyperparams_io import algorithm_kwargs, load_hyperparams
 from sb3_boos.tdmpc.tdmpc import TDMPC_BOOS
+from sb3_boos.training import evaluate_success
 
 
 def train_and_evaluate(with_demos: bool, seed: int = 0, episodes: int = 20, bc_only: bool = False) -> float:
@@ -32,16 +32,7 @@ def train_and_evaluate(with_demos: bool, seed: int = 0, episodes: int = 20, bc_o
         model.pretrain_bc()
     else:
         model.learn(hyperparams["n_timesteps"])
-    successes = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=10_000 + episode)
-        start, done, info = True, False, {}
-        while not done:
-            action, _ = model.predict(obs, episode_start=np.array([start]), deterministic=True)
-            obs, _, terminated, truncated, info = env.step(action)
-            start, done = False, terminated or truncated
-        successes.append(info["is_success"])
-    return float(np.mean(successes))
+    return evaluate_success(model, env, episodes, seed=0)[0]  # evaluation seeds 10,000 + episode for every run
 
 
 def main() -> None:

@@ -35,9 +35,10 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-conf", "--conf", default=None, help="hyperparameter YAML (rl-zoo format); default the shipped one")
     parser.add_argument("--n-timesteps", type=int, default=None, help="agent steps (overrides the YAML)")
     parser.add_argument("--device", default="auto")
-    parser.add_argument("--eval-freq", type=int, default=10_000, help="evaluate every N agent steps")
-    parser.add_argument("--eval-episodes", type=int, default=30, help="episodes per evaluation (sticky success)")
-    parser.add_argument("--checkpoint-freq", type=int, default=10_000, help="checkpoint every N agent steps")
+    # No argparse defaults here: RunConfig's (10,000 / 30 / 10,000) or the smoke preset's apply unless a flag is given.
+    parser.add_argument("--eval-freq", type=int, default=None, help="evaluate every N agent steps (10,000)")
+    parser.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation, sticky success (30)")
+    parser.add_argument("--checkpoint-freq", type=int, default=None, help="checkpoint every N agent steps (10,000)")
     parser.add_argument("--cpu-smoke", action="store_true", help="tiny networks and budget: the pipeline in minutes")
 
 
@@ -45,9 +46,9 @@ def _run_kwargs(args: argparse.Namespace) -> dict:
     kwargs = dict(conf=args.conf, cpu_smoke=args.cpu_smoke, device=args.device)
     if args.n_timesteps is not None:
         kwargs["overrides"] = {"n_timesteps": args.n_timesteps}
-    for flag, name, default in (("eval_freq", "eval_freq", 10_000), ("eval_episodes", "n_eval_episodes", 30),
-                                ("checkpoint_freq", "checkpoint_freq", 10_000)):  # fmt: skip
-        if getattr(args, flag) != default or not args.cpu_smoke:  # explicit flags win over the smoke preset
+    for flag, name in (("eval_freq", "eval_freq"), ("eval_episodes", "n_eval_episodes"),
+                       ("checkpoint_freq", "checkpoint_freq")):  # fmt: skip
+        if getattr(args, flag) is not None:  # explicit flags win over the smoke preset
             kwargs[name] = getattr(args, flag)
     return kwargs
 
