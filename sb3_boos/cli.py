@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import ast
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -145,7 +146,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     fig.add_argument("--tasks", default=",".join(f"BOOS/{t}-v0" for t in HEADLINE_TASKS))
     fig.add_argument("--methods", default="bc,tdmpc-ft,boos")
     fig.add_argument("--seeds", type=int, default=4)
-    fig.add_argument("--out", default="results")
+    fig.add_argument("--preset", default="paper", help="shipped hyperparameters: paper, v1 or cpu (-conf replaces it)")
+    fig.add_argument("--out", default=None, help="results folder (default results/<preset>)")
     fig.add_argument("--jobs", type=int, default=1, help="runs in parallel (local backend); each gets cores / N threads")
     fig.add_argument("--backend", default="local", help="local or ray")
     fig.add_argument("--ray-address", default=None)
@@ -212,10 +214,20 @@ def _dispatch(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None
 
         enjoy(args.env, args.model, args.episodes, args.video, args.seed)
     elif args.command == "figure1":
-        from sb3_boos.figure1 import describe_grid_disk, grid, run_grid
+        from sb3_boos.figure1 import describe_grid_disk, describe_grid_time, grid, run_grid
+        from sb3_boos.hyperparams_io import preset_path
 
+        try:
+            shipped = preset_path(args.preset)
+        except ValueError as error:
+            parser.error(str(error))
+        args.conf = args.conf or str(shipped)
+        args.out = args.out or str(Path("results") / args.preset)
         configs = grid(args.tasks.split(","), args.methods.split(","), args.seeds, args.out, **_run_kwargs(args))
         print(describe_grid_disk(configs, args.jobs))
+        # A checkout's committed results of the preset time the runs of a fresh results folder too.
+        committed = Path(__file__).resolve().parents[1] / "results" / args.preset
+        print(describe_grid_time(configs, args.jobs, reference=[committed] if committed.is_dir() else []), flush=True)
         run_grid(configs, args.jobs, args.backend, args.ray_address, args.cpus_per_run, args.gpus_per_run)
         print(f"grid finished; draw it with: python -m sb3_boos plot {args.out}")
     elif args.command == "plot":

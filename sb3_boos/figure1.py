@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import multiprocessing
 import os
 import shutil
@@ -11,7 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from sb3_boos.training import RunConfig, estimate_disk, format_bytes, make_config, train
+from sb3_boos.training import TIMING_FILE, RunConfig, estimate_disk, format_bytes, make_config, train
 
 BACKENDS = ("local", "ray")
 
@@ -56,6 +57,57 @@ def describe_grid_disk(configs: Sequence[RunConfig], jobs: int = 1) -> str:
     return (f"disk: {len(configs)} runs, {max(jobs, 1)} at a time, need up to {format_bytes(peak)} at once (checkpoints "
             f"of the running ones, models of all; finished runs drop their checkpoints); "
             f"{format_bytes(shutil.disk_usage(folder).free)} free on {folder}")  # fmt: skip
+
+
+def timed_runs(folders: Sequence[str | Path]) -> list[tuple[dict[str, Any], float]]:
+    """``(config.json, wall seconds)`` of every finished, never-resumed run under ``folders``."""
+    found = []
+    for folder in folders:
+        for timing_path in sorted(Path(folder).glob(f"*/*/seed_*/{TIMING_FILE}")):
+            try:
+                timing = json.loads(timing_path.read_text())
+                config = json.loads((timing_path.parent / "config.json").read_text())
+            except (OSError, ValueError):
+                continue  # an unreadable record times nothing
+            if not timing.get("resumed", True) and (timing_path.parent / "done").is_file():
+                found.append((config, float(timing["wall_seconds"])))
+    return found
+
+
+def _same_settings(config: RunConfig, record: dict[str, Any]) -> bool:
+    mine = json.loads(json.dumps(dataclasses.asdict(config), default=str))
+    return all(record.get(k) == mine[k] for k in ("env_id", "method", "hyperparams", "n_eval_episodes", "eval_freq"))
+
+
+def describe_grid_time(configs: Sequence[RunConfig], jobs: int = 1, reference: Sequence[str | Path] = ()) -> str:
+    """One line: how long the unfinished runs will take, from the wall time of finished runs with the same settings
+    (same env, method, hyperparameters and evaluation) in the grid's folder or ``reference`` folders."""
+    pending = [c for c in configs if not (c.run_dir / "done").is_file()]
+    if not pending:
+        return "time: every run is finished"
+    folders = {Path(c.log_folder) for c in pending} | {Path(f) for f in reference}
+    records = timed_runs(sorted(folders))
+    estimates, untimed, used = [], 0, set()
+    for config in pending:
+        matching = [i for i, (record, _) in enumerate(records) if _same_settings(config, record)]
+        used.update(matching)
+        walls = [records[i][1] for i in matching]
+        if walls:
+            estimates.append(sum(walls) / len(walls))
+        else:
+            untimed += 1
+    if not estimates:
+        return (f"time: {len(pending)} runs to go; no finished run with the same settings to time them by (each is "
+                f"{pending[0].n_timesteps:,} agent steps)")  # fmt: skip
+    # Runs of one grid cost about the same: the longest worker's share is near the total over the workers.
+    minutes = sum(estimates) / max(min(jobs, len(pending)), 1) / 60
+    hours, rest = divmod(round(minutes), 60)
+    duration = f"{hours} h {rest} min" if hours else f"{rest} min"
+    note = f"; {untimed} more runs have no timed run to go by" if untimed else ""
+    return (
+        f"time: {len(estimates)} of {len(pending)} runs to go take about {duration} with {max(jobs, 1)} at a time "
+        f"(timed from {len(used)} finished runs of these settings on the machine that ran them{note})"
+    )
 
 
 def _run(config: RunConfig) -> str:

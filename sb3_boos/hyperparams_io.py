@@ -66,14 +66,26 @@ RANGES: dict[str, tuple[str, float | None, float | None, bool]] = {
 }
 
 
+# The shipped hyperparameter files by preset name (``figure1 --preset``); results go to ``results/<preset>``.
+PRESETS = {"paper": "tdmpc_boos.yml", "v1": "tdmpc_v1.yml", "cpu": "cpu.yml"}
+# A file's top-level block of run settings (RunConfig fields, not TDMPC_BOOS arguments); command-line flags win.
+RUN_BLOCK = "run"
+RUN_SETTING_KEYS = ("n_eval_episodes", "eval_freq", "eval_batch", "checkpoint_freq")
+
+
 def default_hyperparams_path() -> Path:
     """The shipped ``tdmpc_boos.yml``."""
-    return Path(str(resources.files("sb3_boos.hyperparams") / "tdmpc_boos.yml"))
+    return preset_path("paper")
 
 
-def load_hyperparams(env_id: str, path: str | Path | None = None) -> dict[str, Any]:
-    """The ``default`` block overlaid with ``env_id``'s block (either may be missing, not both), keys checked."""
-    path = Path(path) if path is not None else default_hyperparams_path()
+def preset_path(name: str) -> Path:
+    """The shipped hyperparameter file of a preset (``paper``, ``v1``, ``cpu``)."""
+    if name not in PRESETS:
+        raise ValueError(f"Unknown preset {name!r}. Valid presets: {', '.join(PRESETS)}.")
+    return Path(str(resources.files("sb3_boos.hyperparams") / PRESETS[name]))
+
+
+def _read_blocks(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"No hyperparameter file at {path}.")
     try:
@@ -81,7 +93,31 @@ def load_hyperparams(env_id: str, path: str | Path | None = None) -> dict[str, A
             blocks = yaml.safe_load(file) or {}
     except yaml.YAMLError as error:
         raise ValueError(f"{path} is not valid YAML: {error}") from None
-    if not isinstance(blocks, dict) or (env_id not in blocks and "default" not in blocks):
+    if not isinstance(blocks, dict):
+        raise ValueError(f"{path} must map env ids (and 'default') to blocks, got {type(blocks).__name__}.")
+    return blocks
+
+
+def load_run_settings(path: str | Path | None = None) -> dict[str, Any]:
+    """The file's ``run`` block: run settings such as ``n_eval_episodes`` (empty when the file has none)."""
+    path = Path(path) if path is not None else default_hyperparams_path()
+    settings = _read_blocks(path).get(RUN_BLOCK) or {}
+    if not isinstance(settings, dict):
+        raise ValueError(f"{path}: the '{RUN_BLOCK}' block must be a mapping of run settings, got {settings!r}.")
+    unknown = sorted(set(settings) - set(RUN_SETTING_KEYS))
+    if unknown:
+        valid = ", ".join(RUN_SETTING_KEYS)
+        raise ValueError(f"{path}: the '{RUN_BLOCK}' block takes no setting(s) {unknown}. Valid: {valid}.")
+    return dict(settings)
+
+
+def load_hyperparams(env_id: str, path: str | Path | None = None) -> dict[str, Any]:
+    """The ``default`` block overlaid with ``env_id``'s block (either may be missing, not both), keys checked."""
+    path = Path(path) if path is not None else default_hyperparams_path()
+    blocks = _read_blocks(path)
+    if env_id == RUN_BLOCK:
+        raise ValueError(f"{path}: '{RUN_BLOCK}' is the block of run settings (load_run_settings), not an env id.")
+    if env_id not in blocks and "default" not in blocks:
         raise ValueError(f"{path} has no block for {env_id!r} and no 'default' block.")
     merged = {**(blocks.get("default") or {}), **(blocks.get(env_id) or {})}
     check_keys(merged, str(path))

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -54,25 +56,55 @@ def interval_estimates(scores: np.ndarray, reps: int = 2000) -> tuple[np.ndarray
     return estimates["x"], intervals["x"]
 
 
-def final_aggregates(curves: dict, reps: int = 2000) -> dict[str, dict[str, float]]:
-    """IQM and mean of the final success rate over all tasks and seeds, with 95% intervals, per method."""
+def final_scores(curves: dict, method: str, envs: Sequence[str]) -> np.ndarray:
+    """The last evaluation's success rate of ``method`` per seed and task: ``(seeds, tasks)``, seeds in order and cut
+    to the fewest any task has (rliable's bootstrap needs a full table)."""
+    n_seeds = min(len(curves[env][method]) for env in envs)
+    return np.array([[sorted(curves[env][method].items())[s][1][-1, 1] for env in envs] for s in range(n_seeds)])
+
+
+def final_by_task(curves: dict, reps: int = 2000) -> dict[str, dict[str, dict[str, Any]]]:
+    """Final success per task and method: mean over seeds, its 95% bootstrap interval, the seeds and the last step."""
+    table: dict[str, dict[str, dict[str, Any]]] = {}
+    for env, per_method in sorted(curves.items()):
+        for method, runs in sorted(per_method.items()):
+            scores = final_scores(curves, method, [env])
+            mean, interval = interval_estimates(scores, reps)
+            table.setdefault(env, {})[method] = {
+                "mean": float(mean[0]), "ci": interval[:, 0].tolist(), "seeds": len(runs),
+                "env_steps": int(max(curve[-1, 0] for curve in runs.values())),
+            }  # fmt: skip
+    return table
+
+
+def final_aggregates(curves: dict, reps: int = 2000) -> dict[str, Any]:
+    """IQM and mean of the final success rate per method, with 95% stratified-bootstrap intervals, over the tasks
+    every method ran (``tasks``), and rliable's probability that BOOS improves on each other method there."""
     from rliable import library as rly
     from rliable import metrics
 
     methods = sorted({m for per_env in curves.values() for m in per_env})
-    score_dict = {}
-    for method in methods:
-        envs = [env for env in curves if method in curves[env]]
-        n_seeds = min(len(curves[env][method]) for env in envs)
-        score_dict[method] = np.array(
-            [[sorted(curves[env][method].items())[s][1][-1, 1] for env in envs] for s in range(n_seeds)]
-        )
+    common = sorted(env for env in curves if all(m in curves[env] for m in methods))
+    if not common:
+        return {"tasks": [], "methods": {}, "probability_of_improvement": {}}
+    score_dict = {method: final_scores(curves, method, common) for method in methods}
     aggregate = lambda x: np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])  # noqa: E731
     estimates, intervals = rly.get_interval_estimates(score_dict, aggregate, reps=reps)
+    improvement = {}
+    if "boos" in methods:
+        for other in (m for m in methods if m != "boos"):
+            n = min(len(score_dict["boos"]), len(score_dict[other]))  # paired bootstrap: as many seeds each
+            pair = {f"boos,{other}": (score_dict["boos"][:n], score_dict[other][:n])}
+            value, interval = rly.get_interval_estimates(pair, metrics.probability_of_improvement, reps=reps)
+            improvement[other] = {"p": float(value[f"boos,{other}"]), "ci": interval[f"boos,{other}"][:, 0].tolist()}
     return {
-        m: {"iqm": float(estimates[m][0]), "iqm_ci": intervals[m][:, 0].tolist(),
-            "mean": float(estimates[m][1]), "mean_ci": intervals[m][:, 1].tolist()}
-        for m in methods
+        "tasks": common,
+        "methods": {
+            m: {"iqm": float(estimates[m][0]), "iqm_ci": intervals[m][:, 0].tolist(),
+                "mean": float(estimates[m][1]), "mean_ci": intervals[m][:, 1].tolist(), "seeds": len(score_dict[m])}
+            for m in methods
+        },
+        "probability_of_improvement": improvement,
     }  # fmt: skip
 
 
@@ -114,5 +146,6 @@ def plot_results(results: str | Path, out: str | Path | None = None, reps: int =
         figure.savefig(path, dpi=150)
     plt.close(figure)
     aggregates = out.with_name("aggregates.json")
-    aggregates.write_text(json.dumps(final_aggregates(curves, reps), indent=2))
+    summary = {**final_aggregates(curves, reps), "final_by_task": final_by_task(curves, reps)}
+    aggregates.write_text(json.dumps(summary, indent=2))
     return [*paths, aggregates]

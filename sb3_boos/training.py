@@ -2,7 +2,8 @@
 
 A run lives in ``<log_folder>/<env>/<method>/seed_<n>/`` (or the folder ``--resume`` is given): ``config.json``
 (everything needed to start it again), ``evaluations.csv`` and ``evaluations.npz`` (the success-rate curve),
-``best_model.zip``, ``last_model.zip``, ``tensorboard/``, ``checkpoints/`` and, once finished, ``done``.
+``best_model.zip``, ``last_model.zip``, ``tensorboard/``, ``checkpoints/`` and, once finished, ``timing.json`` (its
+wall time) and ``done``.
 
 A resumed run is the run it continues, step for step on the CPU: checkpoints are taken between two agent steps (after
 the updates of the last one) and only at an episode boundary, and every training episode resets with a seed drawn
@@ -17,6 +18,7 @@ import errno
 import json
 import os
 import shutil
+import time
 import warnings
 from dataclasses import asdict, dataclass, field, fields
 from functools import lru_cache
@@ -46,7 +48,7 @@ from sb3_boos.checkpoints import (
     write_text_atomically,
 )
 from sb3_boos.evaluation import action_repeat_of, evaluate_episodes, evaluate_success, evaluation_seed
-from sb3_boos.hyperparams_io import algorithm_kwargs, check_values, load_hyperparams
+from sb3_boos.hyperparams_io import algorithm_kwargs, check_values, load_hyperparams, load_run_settings
 from sb3_boos.run_folder import EvaluationLog, EvaluationRow, RunLock, read_evaluations, remove_temporary_files
 from sb3_boos.schedules import NoDemos
 from sb3_boos.tdmpc.tdmpc import TDMPC_BOOS
@@ -58,6 +60,7 @@ METHODS = ("boos", "tdmpc-ft", "bc", "tdmpc")
 EVAL_ENV_STEPS = 2000
 N_EVAL_EPISODES = 30
 CHECKPOINT_FREQ = 10_000
+TIMING_FILE = "timing.json"  # a finished run's wall time (written just before ``done``)
 
 # Tiny networks and budget: the whole pipeline in minutes on 2 CPU cores (not a result).
 CPU_SMOKE = {
@@ -188,7 +191,7 @@ def make_config(env_id: str, method: str = "boos", conf: str | None = None, over
     :param cpu_smoke: tiny networks and budget
     :param announce: print the values ``--cpu-smoke`` overrides
     :param env_kwargs: env keywords merged into the file's ``env_kwargs`` (``--env-kwargs key:value``)
-    :param run_kwargs: :class:`RunConfig` settings
+    :param run_kwargs: :class:`RunConfig` settings (they override the file's ``run`` block)
     """
     _check_env_id(env_id)
     hyperparams = load_hyperparams(env_id, conf)
@@ -196,6 +199,7 @@ def make_config(env_id: str, method: str = "boos", conf: str | None = None, over
         hyperparams, run_kwargs, changes = cpu_smoke_overrides(hyperparams, run_kwargs)
         if announce and changes:
             print(f"--cpu-smoke overrides {'the file' if conf else 'the shipped'} values: " + "; ".join(changes))
+    run_kwargs = {**load_run_settings(conf), **run_kwargs}
     hyperparams.update(overrides or {})
     if env_kwargs:
         file_kwargs = hyperparams.get("env_kwargs") or {}
@@ -568,6 +572,7 @@ def _train_locked(config: RunConfig) -> Path:
 
 def _build_and_run(config: RunConfig, checkpoint: Path | None, log: EvaluationLog) -> Path:
     run_dir, folder, done = config.run_dir, config.run_dir / "checkpoints", config.run_dir / "done"
+    started = time.monotonic()
     state = None
     env, seeds = make_training_env(config)
     n_eval_envs = min(config.eval_batch or default_eval_batch(config), config.n_eval_episodes)
@@ -610,6 +615,10 @@ def _build_and_run(config: RunConfig, checkpoint: Path | None, log: EvaluationLo
         _save_model_atomically(model, run_dir / "last_model.zip")
         summary = {"num_timesteps": int(model.num_timesteps), "n_updates": int(model._n_updates),
                    "n_sampled": int(getattr(model.replay_buffer, "n_sampled", 0) or 0)}  # fmt: skip
+        # What the run cost, for figure1's time estimates; only an unresumed run's time is the whole run's.
+        timing = {"wall_seconds": round(time.monotonic() - started, 1), "resumed": checkpoint is not None,
+                  "num_threads": config.num_threads or th.get_num_threads()}  # fmt: skip
+        write_text_atomically(run_dir / TIMING_FILE, json.dumps(timing))
         write_text_atomically(done, json.dumps(summary))
         if not config.keep_checkpoints:
             shutil.rmtree(folder, ignore_errors=True)

@@ -1,10 +1,12 @@
 import json
 
 import pytest
+from tiny_runs import write_tiny_conf
 
 from sb3_boos.cli import main as cli
-from sb3_boos.figure1 import available_cores, grid, run_grid
-from sb3_boos.training import read_evaluations
+from sb3_boos.figure1 import available_cores, describe_grid_time, grid, run_grid
+from sb3_boos.hyperparams_io import preset_path
+from sb3_boos.training import make_config, read_evaluations
 
 
 def test_grid_runs_in_parallel_processes_and_skips_finished_runs(tmp_path, capsys):
@@ -39,3 +41,32 @@ def test_ray_backend_on_a_local_cluster(tmp_path):
         assert (tmp_path / "BOOS_point-reach-v0/bc/seed_0/done").is_file()
     finally:
         ray.shutdown()
+
+
+def test_grid_reads_the_files_run_block_and_times_new_runs_by_finished_ones(tmp_path, capsys):
+    conf = write_tiny_conf(tmp_path, n_timesteps=100)
+    conf.write_text(conf.read_text() + "run:\n  n_eval_episodes: 2\n")
+    out = tmp_path / "results"
+    argv = ["figure1", "-conf", str(conf), "--tasks", "BOOS/point-reach-v0", "--methods", "tdmpc", "--out", str(out)]
+    cli([*argv, "--seeds", "1"])
+    run = out / "BOOS_point-reach-v0/tdmpc/seed_0"
+    assert json.loads((run / "config.json").read_text())["n_eval_episodes"] == 2
+    assert [r["n_episodes"] for r in read_evaluations(run / "evaluations.csv")] == [2, 2]
+    timing = json.loads((run / "timing.json").read_text())
+    assert timing["wall_seconds"] > 0 and timing["resumed"] is False
+    assert "no finished run with the same settings" in capsys.readouterr().out
+    cli([*argv, "--seeds", "2", "--eval-episodes", "3"])  # other settings: the finished run times nothing
+    assert "time: 1 runs to go; no finished run with the same settings" in capsys.readouterr().out
+    configs = grid(["BOOS/point-reach-v0"], ["tdmpc"], 3, out, conf=str(conf))
+    assert describe_grid_time(configs, jobs=2).startswith("time: 1 of 1 runs to go take about")
+    assert "timed from 1 finished runs" in describe_grid_time(configs, jobs=2)
+
+
+def test_presets_name_the_shipped_files_and_results_folders(tmp_path, monkeypatch, capsys):
+    config = make_config("BOOS/adroit-pen-v0", "boos", conf=str(preset_path("cpu")), log_folder=str(tmp_path))
+    assert config.n_eval_episodes == 20 and config.hyperparams["env_kwargs"]["image_size"] == 48
+    assert make_config("BOOS/adroit-pen-v0", conf=str(preset_path("cpu")), log_folder=str(tmp_path),
+                       n_eval_episodes=5).n_eval_episodes == 5  # fmt: skip
+    with pytest.raises(SystemExit):
+        cli(["figure1", "--preset", "laptop", "--tasks", "BOOS/point-reach-v0"])
+    assert "Unknown preset 'laptop'. Valid presets: paper, v1, cpu." in capsys.readouterr().err

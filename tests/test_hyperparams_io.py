@@ -3,7 +3,15 @@ from pathlib import Path
 import pytest
 import yaml
 
-from sb3_boos.hyperparams_io import ALGORITHM_KEYS, check_values, default_hyperparams_path, load_hyperparams
+from sb3_boos.hyperparams_io import (
+    ALGORITHM_KEYS,
+    RUN_BLOCK,
+    RUN_SETTING_KEYS,
+    check_values,
+    default_hyperparams_path,
+    load_hyperparams,
+    load_run_settings,
+)
 
 SHIPPED = sorted(Path(default_hyperparams_path()).parent.glob("*.yml"))
 
@@ -11,8 +19,20 @@ SHIPPED = sorted(Path(default_hyperparams_path()).parent.glob("*.yml"))
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
 def test_every_block_of_the_shipped_files_passes_the_checks(path):
     blocks = yaml.safe_load(path.read_text())
-    for env_id in blocks:
+    for env_id in set(blocks) - {RUN_BLOCK}:
         check_values(load_hyperparams(env_id, path), f"{path.name} {env_id}")
+    assert set(load_run_settings(path)) <= set(RUN_SETTING_KEYS)
+
+
+def test_the_run_block_holds_run_settings_only(tmp_path):
+    path = tmp_path / "conf.yml"
+    path.write_text("default: {n_timesteps: 10}\nrun: {n_eval_episodes: 4, learning_rate: 0.1}\n")
+    with pytest.raises(ValueError, match=r"the 'run' block takes no setting\(s\) \['learning_rate'\]. Valid: n_eval_episodes"):
+        load_run_settings(path)
+    path.write_text("default: {n_timesteps: 10}\nrun: {n_eval_episodes: 4}\n")
+    assert load_run_settings(path) == {"n_eval_episodes": 4}
+    with pytest.raises(ValueError, match="'run' is the block of run settings"):
+        load_hyperparams("run", path)
 
 
 @pytest.mark.parametrize(

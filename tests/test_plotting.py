@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sb3_boos.cli import main as cli
-from sb3_boos.plotting import aligned_scores, collect_curves, interval_estimates
+from sb3_boos.plotting import aligned_scores, collect_curves, final_aggregates, interval_estimates
 from sb3_boos.run_folder import EvaluationLog, EvaluationRow
 
 
@@ -33,10 +33,27 @@ def test_plot_draws_one_panel_per_task_with_intervals(tmp_path, capsys):
     png, pdf = tmp_path / "figure1.png", tmp_path / "figure1.pdf"
     assert png.stat().st_size > 10_000 and pdf.stat().st_size > 1000
     aggregates = json.loads((tmp_path / "aggregates.json").read_text())
-    assert aggregates["boos"]["iqm"] > aggregates["tdmpc-ft"]["iqm"]
-    low, high = aggregates["boos"]["mean_ci"]
-    assert low <= aggregates["boos"]["mean"] <= high
+    methods = aggregates["methods"]
+    assert aggregates["tasks"] == ["BOOS_adroit-door-v0", "BOOS_mw-pick-place-v0"]
+    assert methods["boos"]["iqm"] > methods["tdmpc-ft"]["iqm"] and methods["boos"]["seeds"] == 3
+    low, high = methods["boos"]["mean_ci"]
+    assert low <= methods["boos"]["mean"] <= high
+    # BOOS ends above TD-MPC-FT on every seed of both tasks: it improves on it with probability 1
+    assert aggregates["probability_of_improvement"]["tdmpc-ft"]["p"] == pytest.approx(1.0)
+    door = aggregates["final_by_task"]["BOOS_adroit-door-v0"]
+    assert door["bc"]["seeds"] == 1 and door["bc"]["mean"] == pytest.approx(0.1)
+    assert door["boos"]["env_steps"] == 6000 and door["boos"]["ci"][0] <= door["boos"]["mean"] <= door["boos"]["ci"][1]
     assert "wrote" in capsys.readouterr().out
+
+
+def test_aggregates_cover_only_the_tasks_every_method_ran(tmp_path):
+    synthetic_results(tmp_path)
+    folder = tmp_path / "BOOS_adroit-pen-v0" / "bc" / "seed_0"  # BC alone on a third task
+    folder.mkdir(parents=True)
+    append_evaluation(folder, 0, 0.9)
+    aggregates = final_aggregates(collect_curves(tmp_path), reps=100)
+    assert aggregates["tasks"] == ["BOOS_adroit-door-v0", "BOOS_mw-pick-place-v0"]
+    assert aggregates["methods"]["bc"]["mean"] == pytest.approx(0.1)
 
 
 def test_curves_and_intervals():
