@@ -148,4 +148,26 @@ def plot_results(results: str | Path, out: str | Path | None = None, reps: int =
     aggregates = out.with_name("aggregates.json")
     summary = {**final_aggregates(curves, reps), "final_by_task": final_by_task(curves, reps)}
     aggregates.write_text(json.dumps(summary, indent=2))
-    return [*paths, aggregates]
+    table = out.with_name("final_success.md")
+    table.write_text(final_success_table(summary))
+    return [*paths, aggregates, table]
+
+
+def _percent_cell(cell: dict[str, Any]) -> str:
+    low, high = cell["ci"]
+    return f"{100 * cell['mean']:.0f}% [{100 * low:.0f}, {100 * high:.0f}] ({cell['seeds']})"
+
+
+def final_success_table(summary: dict[str, Any]) -> str:
+    """A Markdown table of ``aggregates.json``'s final success: a row per task, a column per method, in percent with
+    the 95% interval and the number of seeds."""
+    by_task = summary["final_by_task"]
+    methods = sorted({m for cells in by_task.values() for m in cells},
+                     key=lambda m: list(METHOD_LABELS).index(m) if m in METHOD_LABELS else 99)  # fmt: skip
+    lines = ["| task | env steps | " + " | ".join(METHOD_LABELS.get(m, m) for m in methods) + " |",
+             "| --- | ---: | " + " | ".join("---:" for _ in methods) + " |"]  # fmt: skip
+    for env, cells in by_task.items():
+        steps = max(cell["env_steps"] for cell in cells.values())
+        row = [_percent_cell(cells[m]) if m in cells else "–" for m in methods]
+        lines.append(f"| {env.replace('BOOS_', '').replace('-v0', '')} | {steps:,} | " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"

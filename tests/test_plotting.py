@@ -43,6 +43,9 @@ def test_plot_draws_one_panel_per_task_with_intervals(tmp_path, capsys):
     door = aggregates["final_by_task"]["BOOS_adroit-door-v0"]
     assert door["bc"]["seeds"] == 1 and door["bc"]["mean"] == pytest.approx(0.1)
     assert door["boos"]["env_steps"] == 6000 and door["boos"]["ci"][0] <= door["boos"]["mean"] <= door["boos"]["ci"][1]
+    table = (tmp_path / "final_success.md").read_text().splitlines()
+    assert table[0] == "| task | env steps | BC only | TD-MPC fine-tuning | BOOS (ours) |"
+    assert table[2].startswith("| adroit-door | 6,000 | 10% [10, 10] (1) | ") and len(table) == 4
     assert "wrote" in capsys.readouterr().out
 
 

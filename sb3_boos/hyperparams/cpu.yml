@@ -63,4 +63,3 @@ BOOS/adroit-pen-v0:
 # Run settings of the preset (RunConfig fields; command-line flags override them).
 run:
   n_eval_episodes: 20
-  checkpoint_freq: 1000  # a crash costs at most 1,000 steps of a 4,000-step run
