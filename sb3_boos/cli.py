@@ -149,6 +149,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     fig.add_argument("--preset", default="paper", help="shipped hyperparameters: paper, v1 or cpu (-conf replaces it)")
     fig.add_argument("--out", default=None, help="results folder (default results/<preset>)")
     fig.add_argument("--jobs", type=int, default=1, help="runs in parallel (local backend); each gets cores / N threads")
+    fig.add_argument("--num-threads", type=int, default=None, help="torch threads per run (default: cores / jobs)")
     fig.add_argument("--backend", default="local", help="local or ray")
     fig.add_argument("--ray-address", default=None)
     fig.add_argument("--cpus-per-run", type=float, default=1.0)
@@ -223,7 +224,8 @@ def _dispatch(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None
             parser.error(str(error))
         args.conf = args.conf or str(shipped)
         args.out = args.out or str(Path("results") / args.preset)
-        configs = grid(args.tasks.split(","), args.methods.split(","), args.seeds, args.out, **_run_kwargs(args))
+        configs = grid(args.tasks.split(","), args.methods.split(","), args.seeds, args.out, num_threads=args.num_threads,
+                       **_run_kwargs(args))  # fmt: skip
         print(describe_grid_disk(configs, args.jobs))
         # A checkout's committed results of the preset time the runs of a fresh results folder too.
         committed = Path(__file__).resolve().parents[1] / "results" / args.preset

@@ -85,6 +85,7 @@ def describe_grid_time(configs: Sequence[RunConfig], jobs: int = 1, reference: S
     pending = [c for c in configs if not (c.run_dir / "done").is_file()]
     if not pending:
         return "time: every run is finished"
+    runs = lambda n: f"{n} run{'' if n == 1 else 's'}"  # noqa: E731
     folders = {Path(c.log_folder) for c in pending} | {Path(f) for f in reference}
     records = timed_runs(sorted(folders))
     estimates, untimed, used = [], 0, set()
@@ -97,16 +98,16 @@ def describe_grid_time(configs: Sequence[RunConfig], jobs: int = 1, reference: S
         else:
             untimed += 1
     if not estimates:
-        return (f"time: {len(pending)} runs to go; no finished run with the same settings to time them by (each is "
+        return (f"time: {runs(len(pending))} to go; no finished run with the same settings to time them by (each is "
                 f"{pending[0].n_timesteps:,} agent steps)")  # fmt: skip
     # Runs of one grid cost about the same: the longest worker's share is near the total over the workers.
     minutes = sum(estimates) / max(min(jobs, len(pending)), 1) / 60
     hours, rest = divmod(round(minutes), 60)
     duration = f"{hours} h {rest} min" if hours else f"{rest} min"
-    note = f"; {untimed} more runs have no timed run to go by" if untimed else ""
+    note = f"; {runs(untimed)} more with no timed run to go by" if untimed else ""
     return (
-        f"time: {len(estimates)} of {len(pending)} runs to go take about {duration} with {max(jobs, 1)} at a time "
-        f"(timed from {len(used)} finished runs of these settings on the machine that ran them{note})"
+        f"time: {len(estimates)} of {runs(len(pending))} to go take about {duration} with {max(jobs, 1)} at a time "
+        f"(timed from {runs(len(used))} finished with these settings on the machine that ran them{note})"
     )
 
 

@@ -56,10 +56,10 @@ def test_grid_reads_the_files_run_block_and_times_new_runs_by_finished_ones(tmp_
     assert timing["wall_seconds"] > 0 and timing["resumed"] is False
     assert "no finished run with the same settings" in capsys.readouterr().out
     cli([*argv, "--seeds", "2", "--eval-episodes", "3"])  # other settings: the finished run times nothing
-    assert "time: 1 runs to go; no finished run with the same settings" in capsys.readouterr().out
+    assert "time: 1 run to go; no finished run with the same settings" in capsys.readouterr().out
     configs = grid(["BOOS/point-reach-v0"], ["tdmpc"], 3, out, conf=str(conf))
-    assert describe_grid_time(configs, jobs=2).startswith("time: 1 of 1 runs to go take about")
-    assert "timed from 1 finished runs" in describe_grid_time(configs, jobs=2)
+    assert describe_grid_time(configs, jobs=2).startswith("time: 1 of 1 run to go take about")
+    assert "timed from 1 run finished with these settings" in describe_grid_time(configs, jobs=2)
 
 
 def test_presets_name_the_shipped_files_and_results_folders(tmp_path, monkeypatch, capsys):
