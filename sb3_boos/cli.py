@@ -150,6 +150,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     fig.add_argument("--out", default=None, help="results folder (default results/<preset>)")
     fig.add_argument("--jobs", type=int, default=1, help="runs in parallel (local backend); each gets cores / N threads")
     fig.add_argument("--num-threads", type=int, default=None, help="torch threads per run (default: cores / jobs)")
+    fig.add_argument("--dry-run", action="store_true", help="print the runs, the disk and the time they need, run nothing")
     fig.add_argument("--backend", default="local", help="local or ray")
     fig.add_argument("--ray-address", default=None)
     fig.add_argument("--cpus-per-run", type=float, default=1.0)
@@ -230,6 +231,11 @@ def _dispatch(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None
         # A checkout's committed results of the preset time the runs of a fresh results folder too.
         committed = Path(__file__).resolve().parents[1] / "results" / args.preset
         print(describe_grid_time(configs, args.jobs, reference=[committed] if committed.is_dir() else []), flush=True)
+        if args.dry_run:
+            for config in configs:
+                state = "finished" if (config.run_dir / "done").is_file() else "to run"
+                print(f"  {config.env_id} {config.method} seed {config.seed}: {state} ({config.run_dir})")
+            return
         run_grid(configs, args.jobs, args.backend, args.ray_address, args.cpus_per_run, args.gpus_per_run)
         print(f"grid finished; draw it with: python -m sb3_boos plot {args.out}")
     elif args.command == "plot":

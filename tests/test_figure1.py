@@ -57,6 +57,11 @@ def test_grid_reads_the_files_run_block_and_times_new_runs_by_finished_ones(tmp_
     assert "no finished run with the same settings" in capsys.readouterr().out
     cli([*argv, "--seeds", "2", "--eval-episodes", "3"])  # other settings: the finished run times nothing
     assert "time: 1 run to go; no finished run with the same settings" in capsys.readouterr().out
+    cli([*argv, "--seeds", "3", "--dry-run"])
+    printed = capsys.readouterr().out
+    assert "time: 1 of 1 run to go take about" in printed and "point-reach-v0 tdmpc seed 2: to run" in printed
+    assert "point-reach-v0 tdmpc seed 1: finished" in printed
+    assert not (out / "BOOS_point-reach-v0/tdmpc/seed_2/config.json").exists(), "a dry run runs nothing"
     configs = grid(["BOOS/point-reach-v0"], ["tdmpc"], 3, out, conf=str(conf))
     assert describe_grid_time(configs, jobs=2).startswith("time: 1 of 1 run to go take about")
     assert "timed from 1 run finished with these settings" in describe_grid_time(configs, jobs=2)
