@@ -75,3 +75,6 @@ def test_presets_name_the_shipped_files_and_results_folders(tmp_path, monkeypatc
     with pytest.raises(SystemExit):
         cli(["figure1", "--preset", "laptop", "--tasks", "BOOS/point-reach-v0"])
     assert "Unknown preset 'laptop'. Valid presets: paper, v1, cpu." in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli(["figure1", "--preset", "cpu", "--seeds", "0", "--dry-run"])
+    assert "--seeds must be at least 1, got 0." in capsys.readouterr().err
