@@ -219,7 +219,8 @@ def _dispatch(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None
         from sb3_boos.figure1 import describe_grid_disk, describe_grid_time, grid, run_grid
         from sb3_boos.hyperparams_io import preset_path
 
-        for flag, value in (("--seeds", args.seeds), ("--jobs", args.jobs), ("--num-threads", 1 if args.num_threads is None else args.num_threads)):
+        threads = 1 if args.num_threads is None else args.num_threads
+        for flag, value in (("--seeds", args.seeds), ("--jobs", args.jobs), ("--num-threads", threads)):
             if value < 1:
                 parser.error(f"{flag} must be at least 1, got {value}.")
         try:
