@@ -18,18 +18,25 @@ def collect_curves(results: str | Path) -> dict[str, dict[str, dict[int, np.ndar
     """``{env: {method: {seed: (n_evals, 2) array of (env_steps, success_rate)}}}`` from a results folder.
 
     Environment steps are the ``env_steps`` column (agent steps x action repeat); files without it (older runs)
-    count agent steps. A file with two rows for one step is an error naming it.
+    count agent steps. A file with two rows for one step is an error naming it. A run folder with ``config.json`` but
+    no ``done`` is running or was cut off: it is left out and named (bare curves, without ``config.json``, count).
     """
     curves: dict[str, dict[str, dict[int, np.ndarray]]] = {}
+    unfinished = []
     for csv_path in sorted(Path(results).glob("*/*/seed_*/evaluations.csv")):
+        if (csv_path.parent / "config.json").is_file() and not (csv_path.parent / "done").is_file():
+            unfinished.append(str(csv_path.parent.relative_to(results)))  # running, or cut off: not a result yet
+            continue
         env, method, seed = csv_path.parts[-4], csv_path.parts[-3], int(csv_path.parts[-2].split("_")[1])
         rows = read_evaluations(csv_path)
         if rows:
             curves.setdefault(env, {}).setdefault(method, {})[seed] = np.array(
                 [(row.get("env_steps", row["timesteps"]), row["success_rate"]) for row in rows]
             )
+    if unfinished:
+        print(f"left out {len(unfinished)} unfinished run(s) (config.json, no done): {', '.join(unfinished)}")
     if not curves:
-        raise FileNotFoundError(f"No <env>/<method>/seed_<n>/evaluations.csv under {results}.")
+        raise FileNotFoundError(f"No finished <env>/<method>/seed_<n>/evaluations.csv under {results}.")
     return curves
 
 
@@ -146,7 +153,7 @@ def plot_results(results: str | Path, out: str | Path | None = None, reps: int =
         figure.savefig(path, dpi=150)
     plt.close(figure)
     aggregates = out.with_name("aggregates.json")
-    summary = {**final_aggregates(curves, reps), "final_by_task": final_by_task(curves, reps)}
+    summary = {**final_aggregates(curves, reps), "final_by_task": final_by_task(curves, reps), "compute": compute(results)}
     aggregates.write_text(json.dumps(summary, indent=2))
     table = out.with_name("final_success.md")
     table.write_text(final_success_table(summary))
@@ -156,6 +163,25 @@ def plot_results(results: str | Path, out: str | Path | None = None, reps: int =
 def _percent_cell(cell: dict[str, Any]) -> str:
     low, high = cell["ci"]
     return f"{100 * cell['mean']:.0f}% [{100 * low:.0f}, {100 * high:.0f}] ({cell['seeds']})"
+
+
+def compute(results: str | Path) -> dict[str, Any]:
+    """Wall time of the runs that recorded it (``timing.json``): per method the runs and mean minutes per run, and the
+    total in hours (runs resumed after a stop count their last segment only, and are listed)."""
+    per_method: dict[str, list[float]] = {}
+    resumed = []
+    for path in sorted(Path(results).glob("*/*/seed_*/timing.json")):
+        timing = json.loads(path.read_text())
+        per_method.setdefault(path.parts[-3], []).append(float(timing["wall_seconds"]))
+        if timing.get("resumed"):
+            resumed.append(str(path.parent.relative_to(results)))
+    return {
+        "methods": {
+            m: {"runs": len(w), "minutes_per_run": round(sum(w) / len(w) / 60, 1)} for m, w in sorted(per_method.items())
+        },
+        "total_hours": round(sum(sum(w) for w in per_method.values()) / 3600, 2),
+        "resumed": resumed,
+    }
 
 
 def final_success_table(summary: dict[str, Any]) -> str:

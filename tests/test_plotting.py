@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sb3_boos.cli import main as cli
-from sb3_boos.plotting import aligned_scores, collect_curves, final_aggregates, interval_estimates
+from sb3_boos.plotting import aligned_scores, collect_curves, compute, final_aggregates, interval_estimates
 from sb3_boos.run_folder import EvaluationLog, EvaluationRow
 
 
@@ -69,7 +69,7 @@ def test_curves_and_intervals():
 def test_empty_results_folder_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli(["plot", str(tmp_path)])
-    assert "No <env>/<method>/seed_<n>/evaluations.csv under" in capsys.readouterr().err
+    assert "No finished <env>/<method>/seed_<n>/evaluations.csv under" in capsys.readouterr().err
     with pytest.raises(FileNotFoundError):
         collect_curves(tmp_path)
 
@@ -96,3 +96,24 @@ def test_a_curve_with_two_rows_for_one_step_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli(["plot", str(tmp_path)])
     assert "has more than one row for step(s) [500]" in capsys.readouterr().err
+
+
+def test_unfinished_runs_are_left_out_and_named(tmp_path, capsys):
+    synthetic_results(tmp_path)
+    running = tmp_path / "BOOS_mw-pick-place-v0" / "boos" / "seed_3"
+    running.mkdir()
+    (running / "config.json").write_text("{}")
+    append_evaluation(running, 1000, 1.0)
+    assert sorted(collect_curves(tmp_path)["BOOS_mw-pick-place-v0"]["boos"]) == [0, 1, 2]
+    assert "left out 1 unfinished run(s) (config.json, no done): BOOS_mw-pick-place-v0/boos/seed_3" in capsys.readouterr().out
+    (running / "done").write_text("{}")
+    assert sorted(collect_curves(tmp_path)["BOOS_mw-pick-place-v0"]["boos"]) == [0, 1, 2, 3]
+
+
+def test_compute_sums_the_runs_recorded_wall_time(tmp_path):
+    synthetic_results(tmp_path)
+    for seed, (minutes, resumed) in enumerate(((20, False), (30, True))):
+        folder = tmp_path / "BOOS_adroit-door-v0" / "boos" / f"seed_{seed}"
+        (folder / "timing.json").write_text(json.dumps({"wall_seconds": 60 * minutes, "resumed": resumed}))
+    assert compute(tmp_path) == {"methods": {"boos": {"runs": 2, "minutes_per_run": 25.0}}, "total_hours": 0.83,
+                                 "resumed": ["BOOS_adroit-door-v0/boos/seed_1"]}  # fmt: skip
