@@ -126,27 +126,34 @@ def plot_results(results: str | Path, out: str | Path | None = None, reps: int =
     out = Path(out) if out is not None else Path(results) / "figure1"
     out.parent.mkdir(parents=True, exist_ok=True)
     envs = sorted(curves)
-    figure, axes = plt.subplots(1, len(envs), figsize=(4 * len(envs), 3.4), squeeze=False)
-    for axis, env in zip(axes[0], envs):
-        x_max = max(c[-1, 0] for runs in curves[env].values() for c in runs.values())
-        for method, runs in sorted(curves[env].items(), key=lambda kv: list(METHOD_LABELS).index(kv[0])
-                                   if kv[0] in METHOD_LABELS else 99):  # fmt: skip
+    columns = min(len(envs), 3)
+    rows = -(-len(envs) // columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.4 * rows), squeeze=False)
+    # A panel with BC alone (one evaluation) spans the longest run of the figure.
+    longest = max(c[-1, 0] for per_env in curves.values() for runs in per_env.values() for c in runs.values())
+    for axis, env in zip(axes.flat, envs):
+        x_max = max(c[-1, 0] for runs in curves[env].values() for c in runs.values()) or longest
+        for method, runs in sorted(curves[env].items(), key=lambda kv: _method_order(kv[0])):
             steps, scores = aligned_scores(runs)
             n_steps = len(steps)
             if n_steps == 0:
                 raise ValueError(f"The seeds of {method} on {env} share no evaluation step: {sorted(runs)}.")
             mean, interval = interval_estimates(scores, reps)
-            label = f"{METHOD_LABELS.get(method, method)} ({len(runs)} seeds)"
+            label = f"{METHOD_LABELS.get(method, method)} ({len(runs)} seed{'' if len(runs) == 1 else 's'})"
             if n_steps == 1:  # BC only is evaluated once: a flat line over the run length
                 steps, mean, interval = np.array([0, x_max]), np.repeat(mean, 2), np.repeat(interval, 2, axis=1)
-            (line,) = axis.plot(steps, mean, label=label)
-            axis.fill_between(steps, interval[0], interval[1], color=line.get_color(), alpha=0.2)
+            color = f"C{_method_order(method) % 10}"  # one colour per method in every panel
+            axis.plot(steps, mean, label=label, color=color, linestyle="--" if n_steps == 1 else "-")
+            axis.fill_between(steps, interval[0], interval[1], color=color, alpha=0.2)
         axis.set_title(env.replace("BOOS_", "").replace("-v0", ""))
-        axis.set_xlabel("environment steps (agent steps x action repeat)")
+        axis.set_xlabel("environment steps")
         axis.set_ylim(-0.02, 1.02)
         axis.grid(alpha=0.3)
-    axes[0][0].set_ylabel("success rate")
-    axes[0][-1].legend(loc="best", fontsize=8)
+        axis.legend(loc="best", fontsize=7)
+    for axis in axes.flat[len(envs) :]:
+        axis.set_visible(False)
+    for row in axes:
+        row[0].set_ylabel("success rate")
     figure.tight_layout()
     paths = [out.with_suffix(".png"), out.with_suffix(".pdf")]
     for path in paths:
@@ -158,6 +165,10 @@ def plot_results(results: str | Path, out: str | Path | None = None, reps: int =
     table = out.with_name("final_success.md")
     table.write_text(final_success_table(summary))
     return [*paths, aggregates, table]
+
+
+def _method_order(method: str) -> int:
+    return list(METHOD_LABELS).index(method) if method in METHOD_LABELS else len(METHOD_LABELS)
 
 
 def _percent_cell(cell: dict[str, Any]) -> str:
@@ -188,8 +199,7 @@ def final_success_table(summary: dict[str, Any]) -> str:
     """A Markdown table of ``aggregates.json``'s final success: a row per task, a column per method, in percent with
     the 95% interval and the number of seeds."""
     by_task = summary["final_by_task"]
-    methods = sorted({m for cells in by_task.values() for m in cells},
-                     key=lambda m: list(METHOD_LABELS).index(m) if m in METHOD_LABELS else 99)  # fmt: skip
+    methods = sorted({m for cells in by_task.values() for m in cells}, key=_method_order)
     lines = ["| task | env steps | " + " | ".join(METHOD_LABELS.get(m, m) for m in methods) + " |",
              "| --- | ---: | " + " | ".join("---:" for _ in methods) + " |"]  # fmt: skip
     for env, cells in by_task.items():
