@@ -79,18 +79,33 @@ def _same_settings(config: RunConfig, record: dict[str, Any]) -> bool:
     return all(record.get(k) == mine[k] for k in ("env_id", "method", "hyperparams", "n_eval_episodes", "eval_freq"))
 
 
+def _suite(env_id: str) -> str:
+    return env_id.split("/")[-1].split("-")[0]  # "BOOS/mw-box-close-v0" -> "mw"
+
+
+def _same_suite_and_budget(config: RunConfig, record: dict[str, Any]) -> bool:
+    """Another task of the same suite, same method, steps and evaluation: a fair stand-in for an untimed task."""
+    return (_suite(record.get("env_id", "")) == _suite(config.env_id) and record.get("method") == config.method
+            and (record.get("hyperparams") or {}).get("n_timesteps") == config.n_timesteps
+            and record.get("n_eval_episodes") == config.n_eval_episodes)  # fmt: skip
+
+
 def describe_grid_time(configs: Sequence[RunConfig], jobs: int = 1, reference: Sequence[str | Path] = ()) -> str:
     """One line: how long the unfinished runs will take, from the wall time of finished runs with the same settings
-    (same env, method, hyperparameters and evaluation) in the grid's folder or ``reference`` folders."""
+    (same env, method, hyperparameters and evaluation) in the grid's folder or ``reference`` folders, or else of
+    another task of the same suite with the same method, steps and evaluation."""
     pending = [c for c in configs if not (c.run_dir / "done").is_file()]
     if not pending:
         return "time: every run is finished"
     runs = lambda n: f"{n} run{'' if n == 1 else 's'}"  # noqa: E731
     folders = {Path(c.log_folder) for c in pending} | {Path(f) for f in reference}
     records = timed_runs(sorted(folders))
-    estimates, untimed, used = [], 0, set()
+    estimates, untimed, stand_ins, used = [], 0, 0, set()
     for config in pending:
         matching = [i for i, (record, _) in enumerate(records) if _same_settings(config, record)]
+        if not matching:
+            matching = [i for i, (record, _) in enumerate(records) if _same_suite_and_budget(config, record)]
+            stand_ins += bool(matching)
         used.update(matching)
         walls = [records[i][1] for i in matching]
         if walls:
@@ -104,10 +119,11 @@ def describe_grid_time(configs: Sequence[RunConfig], jobs: int = 1, reference: S
     minutes = sum(estimates) / max(min(jobs, len(pending)), 1) / 60
     hours, rest = divmod(round(minutes), 60)
     duration = f"{hours} h {rest} min" if hours else f"{rest} min"
-    note = f"; {runs(untimed)} more with no timed run to go by" if untimed else ""
+    note = f"; {stand_ins} timed by another task of their suite" if stand_ins else ""
+    note += f"; {runs(untimed)} more with no timed run to go by" if untimed else ""
     return (
         f"time: {len(estimates)} of {runs(len(pending))} to go take about {duration} with {max(jobs, 1)} at a time "
-        f"(timed from {runs(len(used))} finished with these settings on the machine that ran them{note})"
+        f"(timed from {runs(len(used))} finished on the machine that ran them{note})"
     )
 
 

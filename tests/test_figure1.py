@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import pytest
@@ -64,7 +65,7 @@ def test_grid_reads_the_files_run_block_and_times_new_runs_by_finished_ones(tmp_
     assert not (out / "BOOS_point-reach-v0/tdmpc/seed_2/config.json").exists(), "a dry run runs nothing"
     configs = grid(["BOOS/point-reach-v0"], ["tdmpc"], 3, out, conf=str(conf))
     assert describe_grid_time(configs, jobs=2).startswith("time: 1 of 1 run to go take about")
-    assert "timed from 1 run finished with these settings" in describe_grid_time(configs, jobs=2)
+    assert "timed from 1 run finished on the machine" in describe_grid_time(configs, jobs=2)
 
 
 def test_presets_name_the_shipped_files_and_results_folders(tmp_path, monkeypatch, capsys):
@@ -78,3 +79,17 @@ def test_presets_name_the_shipped_files_and_results_folders(tmp_path, monkeypatc
     with pytest.raises(SystemExit):
         cli(["figure1", "--preset", "cpu", "--seeds", "0", "--dry-run"])
     assert "--seeds must be at least 1, got 0." in capsys.readouterr().err
+
+
+def test_an_untimed_task_is_timed_by_another_task_of_its_suite(tmp_path):
+    cpu = str(preset_path("cpu"))
+    timed = make_config("BOOS/mw-box-close-v0", "boos", conf=cpu, log_folder=str(tmp_path))
+    timed.run_dir.mkdir(parents=True, exist_ok=True)
+    (timed.run_dir / "config.json").write_text(json.dumps(dataclasses.asdict(timed), default=str))
+    (timed.run_dir / "timing.json").write_text(json.dumps({"wall_seconds": 1500.0, "resumed": False}))
+    (timed.run_dir / "done").write_text("{}")
+    configs = [make_config(env, method, conf=cpu, log_folder=str(tmp_path))
+               for env in ("BOOS/mw-pick-place-v0", "BOOS/adroit-door-v0") for method in ("boos", "tdmpc-ft")]  # fmt: skip
+    line = describe_grid_time(configs, jobs=1)
+    assert line.startswith("time: 1 of 4 runs to go take about 25 min with 1 at a time")
+    assert "1 timed by another task of their suite; 3 runs more with no timed run to go by" in line
