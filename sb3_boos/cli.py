@@ -218,6 +218,7 @@ def _dispatch(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None
     elif args.command == "figure1":
         from sb3_boos.figure1 import describe_grid_disk, describe_grid_time, grid, run_grid
         from sb3_boos.hyperparams_io import preset_path
+        from sb3_boos.run_folder import is_finished
 
         threads = 1 if args.num_threads is None else args.num_threads
         for flag, value in (("--seeds", args.seeds), ("--jobs", args.jobs), ("--num-threads", threads)):
@@ -237,7 +238,7 @@ def _dispatch(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None
         print(describe_grid_time(configs, args.jobs, reference=[committed] if committed.is_dir() else []), flush=True)
         if args.dry_run:
             for config in configs:
-                state = "finished" if (config.run_dir / "done").is_file() else "to run"
+                state = "finished" if is_finished(config.run_dir) else "to run"
                 print(f"  {config.env_id} {config.method} seed {config.seed}: {state} ({config.run_dir})")
             return
         run_grid(configs, args.jobs, args.backend, args.ray_address, args.cpus_per_run, args.gpus_per_run)

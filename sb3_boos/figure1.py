@@ -12,6 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from sb3_boos.run_folder import is_finished
 from sb3_boos.training import TIMING_FILE, RunConfig, estimate_disk, format_bytes, make_config, train
 
 BACKENDS = ("local", "ray")
@@ -69,13 +70,17 @@ def timed_runs(folders: Sequence[str | Path]) -> list[tuple[dict[str, Any], floa
                 config = json.loads((timing_path.parent / "config.json").read_text())
             except (OSError, ValueError):
                 continue  # an unreadable record times nothing
-            if not timing.get("resumed", True) and (timing_path.parent / "done").is_file():
+            if not timing.get("resumed", True) and is_finished(timing_path.parent):
                 found.append((config, float(timing["wall_seconds"])))
     return found
 
 
-def _same_settings(config: RunConfig, record: dict[str, Any]) -> bool:
-    mine = json.loads(json.dumps(dataclasses.asdict(config), default=str))
+def _as_record(config: RunConfig) -> dict[str, Any]:
+    """``config`` as its ``config.json`` reads back (tuples as lists, paths as text)."""
+    return json.loads(json.dumps(dataclasses.asdict(config), default=str))
+
+
+def _same_settings(mine: dict[str, Any], record: dict[str, Any]) -> bool:
     return all(record.get(k) == mine[k] for k in ("env_id", "method", "hyperparams", "n_eval_episodes", "eval_freq"))
 
 
@@ -94,7 +99,7 @@ def describe_grid_time(configs: Sequence[RunConfig], jobs: int = 1, reference: S
     """One line: how long the unfinished runs will take, from the wall time of finished runs with the same settings
     (same env, method, hyperparameters and evaluation) in the grid's folder or ``reference`` folders, or else of
     another task of the same suite with the same method, steps and evaluation."""
-    pending = [c for c in configs if not (c.run_dir / "done").is_file()]
+    pending = [c for c in configs if not is_finished(c.run_dir)]
     if not pending:
         return "time: every run is finished"
     runs = lambda n: f"{n} run{'' if n == 1 else 's'}"  # noqa: E731
@@ -102,7 +107,8 @@ def describe_grid_time(configs: Sequence[RunConfig], jobs: int = 1, reference: S
     records = timed_runs(sorted(folders))
     estimates, untimed, stand_ins, used = [], 0, 0, set()
     for config in pending:
-        matching = [i for i, (record, _) in enumerate(records) if _same_settings(config, record)]
+        mine = _as_record(config)
+        matching = [i for i, (record, _) in enumerate(records) if _same_settings(mine, record)]
         if not matching:
             matching = [i for i, (record, _) in enumerate(records) if _same_suite_and_budget(config, record)]
             stand_ins += bool(matching)
@@ -136,7 +142,7 @@ def run_grid(configs: Sequence[RunConfig], jobs: int = 1, backend: str = "local"
     """Run every unfinished run (finished ones, with a ``done`` file, are skipped); returns their folders."""
     if backend not in BACKENDS:
         raise ValueError(f"Unknown backend {backend!r}. Valid: {', '.join(BACKENDS)}.")
-    pending = [c for c in configs if not (c.run_dir / "done").is_file()]
+    pending = [c for c in configs if not is_finished(c.run_dir)]
     # Oversubscribed threads slow a grid down (tdmpc#25): cores / jobs torch threads per local worker, and as many as
     # a Ray task reserves CPUs.
     threads = max(available_cores() // jobs, 1) if backend == "local" and jobs > 1 else None

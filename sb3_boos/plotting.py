@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_boos.run_folder import read_evaluations
+from sb3_boos.run_folder import is_finished, read_evaluations
 
 METHOD_LABELS = {"bc": "BC only", "tdmpc-ft": "TD-MPC fine-tuning", "boos": "BOOS (ours)", "tdmpc": "TD-MPC"}
 
@@ -24,7 +24,7 @@ def collect_curves(results: str | Path) -> dict[str, dict[str, dict[int, np.ndar
     curves: dict[str, dict[str, dict[int, np.ndarray]]] = {}
     unfinished = []
     for csv_path in sorted(Path(results).glob("*/*/seed_*/evaluations.csv")):
-        if (csv_path.parent / "config.json").is_file() and not (csv_path.parent / "done").is_file():
+        if (csv_path.parent / "config.json").is_file() and not is_finished(csv_path.parent):
             unfinished.append(str(csv_path.parent.relative_to(results)))  # running, or cut off: not a result yet
             continue
         env, method, seed = csv_path.parts[-4], csv_path.parts[-3], int(csv_path.parts[-2].split("_")[1])

@@ -22,6 +22,12 @@ from sb3_boos.checkpoints import write_text_atomically
 
 CSV_FIELDS = ("timesteps", "env_steps", "success_rate", "mean_return", "n_episodes")
 LOCK_FILE = ".lock"
+DONE_FILE = "done"  # written last: a run folder with it is a finished run
+
+
+def is_finished(run_dir: str | Path) -> bool:
+    """Whether the run in ``run_dir`` ran to its end (its ``done`` file exists)."""
+    return (Path(run_dir) / DONE_FILE).is_file()
 
 
 class RunLockedError(RuntimeError):

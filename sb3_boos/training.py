@@ -49,7 +49,15 @@ from sb3_boos.checkpoints import (
 )
 from sb3_boos.evaluation import action_repeat_of, evaluate_episodes, evaluate_success, evaluation_seed
 from sb3_boos.hyperparams_io import algorithm_kwargs, check_values, load_hyperparams, load_run_settings
-from sb3_boos.run_folder import EvaluationLog, EvaluationRow, RunLock, read_evaluations, remove_temporary_files
+from sb3_boos.run_folder import (
+    DONE_FILE,
+    EvaluationLog,
+    EvaluationRow,
+    RunLock,
+    is_finished,
+    read_evaluations,
+    remove_temporary_files,
+)
 from sb3_boos.schedules import NoDemos
 from sb3_boos.tdmpc.tdmpc import TDMPC_BOOS
 
@@ -513,8 +521,7 @@ def train(config: RunConfig) -> Path:
 
 def _train_locked(config: RunConfig) -> Path:
     run_dir = config.run_dir
-    done = run_dir / "done"
-    if done.is_file():
+    if is_finished(run_dir):
         steps = str(read_done(run_dir)["num_timesteps"])
         if config.verbose:
             extended = "" if steps == str(config.n_timesteps) or config.method == "bc" else (
@@ -571,7 +578,7 @@ def _train_locked(config: RunConfig) -> Path:
 
 
 def _build_and_run(config: RunConfig, checkpoint: Path | None, log: EvaluationLog) -> Path:
-    run_dir, folder, done = config.run_dir, config.run_dir / "checkpoints", config.run_dir / "done"
+    run_dir, folder, done = config.run_dir, config.run_dir / "checkpoints", config.run_dir / DONE_FILE
     started = time.monotonic()
     state = None
     env, seeds = make_training_env(config)
@@ -654,11 +661,11 @@ def _learn(model: TDMPC_BOOS, config: RunConfig, run: _Run, fresh: bool) -> None
 def read_done(run_dir: str | Path) -> dict[str, int]:
     """The ``done`` file of a finished run: ``num_timesteps``, ``n_updates`` and ``n_sampled`` (an older plain step
     count gives ``num_timesteps`` only)."""
-    text = (Path(run_dir) / "done").read_text().strip()
+    text = (Path(run_dir) / DONE_FILE).read_text().strip()
     try:
         data = json.loads(text)
     except json.JSONDecodeError:
-        raise ValueError(f"{Path(run_dir) / 'done'} holds {text[:40]!r}, not a run summary.") from None
+        raise ValueError(f"{Path(run_dir) / DONE_FILE} holds {text[:40]!r}, not a run summary.") from None
     return data if isinstance(data, dict) else {"num_timesteps": int(data)}
 
 

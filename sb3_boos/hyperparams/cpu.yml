@@ -1,5 +1,6 @@
-# The CPU preset: the paper preset (tdmpc_boos.yml) shrunk until one pixel run of a headline task finishes in about
-# 20 minutes on one torch thread of this project's 2-core CPU, two runs side by side (`figure1 --preset cpu --jobs 2`).
+# The CPU preset: the paper preset (tdmpc_boos.yml) shrunk until one pixel run of a headline task finishes within the
+# 40 minutes of issue #12 on one torch thread of this project's 2-core CPU, two runs side by side (`figure1 --preset cpu
+# --jobs 2`): 25-33 minutes measured for BOOS and TD-MPC-FT, about 1 for BC.
 #
 # Kept from the paper preset, unchanged: the method. Offline ratio p(t) = max(0.75 exp(-1e-6 t), 0.25) (eq. 1-2),
 # BC initialisation, 5 demos, BC-seeded steps followed by a burst of as many updates, prioritized replay (alpha 0.6,
