@@ -4,8 +4,6 @@ import pytest
 import torch as th
 
 from sb3_boos.evaluation import evaluate_episodes, evaluate_success, evaluation_seed
-from sb3_boos.tdmpc import policies
-from sb3_boos.tdmpc.planner import plan
 from sb3_boos.tdmpc.tdmpc import TDMPC_BOOS
 
 TINY = dict(latent_dim=8, mlp_dim=32, enc_dim=16, num_samples=16, num_elites=4, iterations=2)
@@ -51,44 +49,19 @@ def model_and_envs(n_envs, log=None, **policy_kwargs):
     return model, envs
 
 
-def per_env(model, monkeypatch):
-    """Make every env's computation independent of the batch it is in, as a planner with per-env noise would be.
-
-    Today's planner draws its deterministic noise for the whole batch from one generator reseeded per call, and a
-    matmul's row can round differently with the batch's size; planning and encoding one env at a time removes both,
-    so that what remains to compare is the batching of the evaluation itself.
-    """
-    world_model = model.policy.model
-    encode, pi = world_model.encode, world_model.pi
-
-    def rows(function):
-        return lambda x, *args, **kwargs: th.cat([function(x[i : i + 1], *args, **kwargs) for i in range(len(x))])
-
-    def plan_per_env(model_, z, warm, horizon, std, config, generator=None, explore=False):
-        outputs = []
-        for i in range(len(z)):
-            own = th.Generator(device=z.device).manual_seed(generator.initial_seed()) if generator is not None else None
-            outputs.append(plan(model_, z[i : i + 1], warm[i : i + 1], horizon, std, config, own, explore))
-        return tuple(th.cat(parts) for parts in zip(*outputs))
-
-    monkeypatch.setattr(world_model, "encode", rows(encode))
-    monkeypatch.setattr(world_model, "pi", rows(pi))
-    monkeypatch.setattr(policies, "plan", plan_per_env)
-
-
-@pytest.mark.parametrize("act_with", ["plan", "prior"])
-def test_batched_evaluation_equals_sequential_evaluation_on_the_same_seeds(act_with, monkeypatch):
+@pytest.mark.parametrize("act_with, precision", [("plan", "fp32"), ("plan", "bf16"), ("prior", "fp32")])
+def test_batched_evaluation_equals_sequential_evaluation_on_the_same_seeds(act_with, precision):
     sequential_actions, batched_actions = {}, {}
-    model, envs = model_and_envs(5, sequential_actions, act_with=act_with)
-    per_env(model, monkeypatch)
+    model, envs = model_and_envs(5, sequential_actions, act_with=act_with, precision=precision)
     sequential = evaluate_episodes(model, envs[:1], 7, seed=3)
     for env in envs:
         env.log = batched_actions
     batched = evaluate_episodes(model, envs, 7, seed=3)  # a wave of 5 episodes, then one of 2
     assert sorted(batched_actions) == sorted(sequential_actions) == [evaluation_seed(3, i) for i in range(7)]
     for seed, actions in sequential_actions.items():
-        np.testing.assert_array_equal(np.stack(batched_actions[seed]), np.stack(actions), err_msg=f"episode seed {seed}")
-    np.testing.assert_array_equal(batched.returns, sequential.returns)
+        # Equal up to the rounding of a matmul's rows, which can depend on the batch's size (~1e-6 in fp32 here).
+        np.testing.assert_allclose(np.stack(batched_actions[seed]), np.stack(actions), atol=1e-5, err_msg=f"seed {seed}")
+    np.testing.assert_allclose(batched.returns, sequential.returns, atol=1e-4)
     np.testing.assert_array_equal(batched.successes, sequential.successes)
     assert sequential.lengths.tolist() == batched.lengths.tolist() == [25] * 7
     every = np.concatenate([np.stack(actions) for actions in sequential_actions.values()])
@@ -119,12 +92,14 @@ def test_evaluation_leaves_the_training_envs_warm_start_untouched():
     assert th.equal(model.policy.get_plan_state(), warm)
 
 
-def test_noisy_plans_depend_on_the_batch():
-    """Why the test above plans one env at a time: the deterministic generator is reseeded per call and draws
-    ``(H, B, S, A)`` noise at once, so env b's samples depend on B and b. When the planner draws each env's noise from
-    its own generator, this test fails: drop it and ``per_env``'s ``plan_per_env``."""
+def test_a_deterministic_plan_does_not_depend_on_the_batch_but_exploration_does():
     model, envs = model_and_envs(2)
     obs = np.stack([env.reset(seed=s)[0] for env, s in zip(envs, (0, 1))])
-    alone, _ = model.predict(obs[1:], episode_start=np.ones(1, bool), deterministic=True)
-    together, _ = model.predict(obs, episode_start=np.ones(2, bool), deterministic=True)
-    assert not np.allclose(alone[0], together[1], atol=1e-4)
+    starts = np.ones(2, bool)
+    alone = [model.predict(obs[i : i + 1], episode_start=starts[:1], deterministic=True)[0][0] for i in range(2)]
+    together, _ = model.predict(obs, episode_start=starts, deterministic=True)
+    np.testing.assert_allclose(together, np.stack(alone), atol=1e-5)
+    assert not np.allclose(alone[0], alone[1], atol=1e-3), "different observations, different plans"
+    same = np.stack([obs[0], obs[0]])
+    explored, _ = model.predict(same, episode_start=starts, deterministic=False)
+    assert not np.allclose(explored[0], explored[1], atol=1e-3), "exploring envs draw their own noise"

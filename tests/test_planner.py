@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import torch as th
 from gymnasium import spaces
 
@@ -85,3 +86,35 @@ def test_policy_trajectories_rolled_out_once_give_the_reference_plan():
     expected_mean, expected_std = reference_plan(model, z, 3, 0.05, config, th.Generator().manual_seed(3))
     th.testing.assert_close(mean, expected_mean, rtol=0, atol=1e-6)  # fp32 samples meet a float64 model
     th.testing.assert_close(std, expected_std, rtol=0, atol=1e-6)  # fp32 samples meet a float64 model
+
+
+def model_rewarding_its_latent() -> WorldModel:
+    """Reward -|a - z[:2]|^2: each env's best action is its own latent's first two entries (no matmuls, exact maths)."""
+    model = WorldModel(spaces.Box(-1, 1, (3,), np.float32), action_dim=2, latent_dim=4, mlp_dim=8, enc_dim=8)
+    model.next = lambda z, a: (z, -((a - z[:, :2]) ** 2).sum(-1, keepdim=True))
+    model.Q = lambda z, a: th.stack([-(a - z[:, :2]).abs().sum(-1, keepdim=True)] * 2)
+    return model
+
+
+@pytest.mark.parametrize("explore", [False, True])
+def test_shared_noise_plans_every_env_of_a_batch_as_if_it_were_alone(explore):
+    model = model_rewarding_its_latent()
+    config = PlannerConfig(iterations=3, num_samples=32, num_elites=4, num_pi_trajs=4)
+    z, warm = th.rand(3, 4) - 0.5, th.rand(3, 3, 2) - 0.5
+    together = plan(model, z, warm, 3, 0.05, config, th.Generator().manual_seed(5), explore, shared_noise=True)
+    for i in range(3):
+        alone = plan(model, z[i : i + 1], warm[i : i + 1], 3, 0.05, config, th.Generator().manual_seed(5), explore)
+        for batched, single in zip(together, alone):
+            assert th.equal(batched[i : i + 1], single)
+    independent = plan(model, z, warm, 3, 0.05, config, th.Generator().manual_seed(5), explore)[0]
+    assert not th.equal(independent[1:], together[0][1:]), "without sharing, env b > 0 draws other noise"
+
+
+def test_one_env_draws_the_same_noise_whether_shared_or_not():
+    """Sharing changes nothing for a single env: runs evaluated one env at a time reproduce bit for bit."""
+    model = WorldModel(spaces.Box(-1, 1, (3,), np.float32), action_dim=2, latent_dim=4, mlp_dim=8, enc_dim=8)
+    config = PlannerConfig(iterations=2, num_samples=16, num_elites=4, num_pi_trajs=3)
+    z, warm = th.randn(1, 4), th.zeros(1, 3, 2)
+    shared = plan(model, z, warm, 3, 0.05, config, th.Generator().manual_seed(2), shared_noise=True)
+    own = plan(model, z, warm, 3, 0.05, config, th.Generator().manual_seed(2))
+    assert all(th.equal(a, b) for a, b in zip(shared, own))

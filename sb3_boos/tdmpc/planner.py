@@ -47,13 +47,48 @@ def discount(gamma: float, steps: int) -> float:
     return result
 
 
-def terminal_value(model: WorldModel, z: th.Tensor, min_std: float, generator: th.Generator | None) -> th.Tensor:
-    """``min(Q1, Q2)(z, pi(z, min_std))`` of last latents: ``(M, L) -> (M, 1)``."""
-    return model.Q(z, model.pi(z, min_std, generator)).min(dim=0).values
+def env_noise(shape: tuple[int, ...], env_dim: int, generator: th.Generator | None, shared: bool,
+              device: th.device | str) -> th.Tensor:  # fmt: skip
+    """Standard normal noise of ``shape``, whose dimension ``env_dim`` indexes the envs of the batch.
+
+    ``shared``: one env's draw, copied to every env, so that each env of a batch gets exactly the noise it would get
+    if it were planned alone from the same generator state (what makes batched deterministic plans equal sequential
+    ones). Otherwise the envs draw independent noise (exploration).
+    """
+    if not shared:
+        return th.randn(shape, device=device, generator=generator)
+    one_env = shape[:env_dim] + (1,) + shape[env_dim + 1 :]
+    return th.randn(one_env, device=device, generator=generator).expand(shape).contiguous()
+
+
+def prior(model: WorldModel, z: th.Tensor, batch: int, min_std: float, generator: th.Generator | None,
+          shared: bool) -> th.Tensor:  # fmt: skip
+    """Noisy policy-prior actions of latents ``(B * n, L)``, env-major, -> ``(B * n, A)`` (noise as :func:`env_noise`)."""
+    eps = env_noise((batch, z.shape[0] // batch, model.action_dim), 0, generator, shared, z.device).flatten(0, 1)
+    return model.pi(z, min_std, generator, eps)
+
+
+def pick_elite(score: th.Tensor, generator: th.Generator | None, shared: bool) -> th.Tensor:
+    """One elite index per env, drawn by score ``(B, E) -> (B,)``; ``shared``: each env from the same generator
+    state, as if it were planned alone."""
+    if not shared or generator is None or score.shape[0] == 1:
+        return th.multinomial(score, 1, generator=generator).squeeze(1)
+    state, picks = generator.get_state(), []
+    for row in score:
+        generator.set_state(state)
+        picks.append(th.multinomial(row[None], 1, generator=generator))
+    return th.cat(picks).squeeze(1)
+
+
+def terminal_value(model: WorldModel, z: th.Tensor, batch: int, min_std: float, generator: th.Generator | None,
+                   shared: bool = False) -> th.Tensor:  # fmt: skip
+    """``min(Q1, Q2)(z, pi(z, min_std))`` of last latents, env-major: ``(B * M, L) -> (B * M, 1)``."""
+    return model.Q(z, prior(model, z, batch, min_std, generator, shared)).min(dim=0).values
 
 
 def policy_trajectories(model: WorldModel, z: th.Tensor, horizon: int, n: int, gamma: float, min_std: float,
-                        generator: th.Generator | None) -> tuple[th.Tensor, th.Tensor, th.Tensor]:  # fmt: skip
+                        generator: th.Generator | None,
+                        shared: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:  # fmt: skip
     """``n`` noisy rollouts of the policy prior per env, with what MPPI needs of them: z ``(B, L)`` -> actions
     ``(H, B, n, A)``, their discounted predicted return ``(B, n, 1)`` and last latents ``(B, n, L)``.
 
@@ -65,7 +100,7 @@ def policy_trajectories(model: WorldModel, z: th.Tensor, horizon: int, n: int, g
     z = z.repeat_interleave(n, dim=0)
     value, discount, actions = th.zeros(z.shape[0], 1, device=z.device), 1.0, []
     for _ in range(horizon):
-        a = model.pi(z, min_std, generator)
+        a = prior(model, z, batch, min_std, generator, shared)
         actions.append(a)
         z, reward = model.next(z, a)
         value = value + discount * reward
@@ -83,6 +118,7 @@ def plan(
     config: PlannerConfig,
     generator: th.Generator | None = None,
     explore: bool = False,
+    shared_noise: bool = False,
 ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
     """One MPPI plan per env.
 
@@ -94,24 +130,28 @@ def plan(
     :param config: MPPI settings
     :param generator: random source (seeded per call for reproducible deterministic plans)
     :param explore: add the first step's std times Gaussian noise to the executed action
+    :param shared_noise: give every env the noise it would get if planned alone (see :func:`env_noise`), so that a
+        batch of envs plans as each env would alone; False: independent noise per env
     :return: executed actions ``(B, A)`` in [-1, 1], the final mean ``(B, H, A)`` and the first step's std ``(B, A)``
     """
     batch, action_dim, device = z.shape[0], model.action_dim, z.device
     n_samples, n_pi, n_elites = config.num_samples, config.num_pi_trajs, config.num_elites
     if n_pi:
-        pi_actions, pi_value, pi_last = policy_trajectories(model, z, horizon, n_pi, config.gamma, config.min_std, generator)
+        pi_actions, pi_value, pi_last = policy_trajectories(
+            model, z, horizon, n_pi, config.gamma, config.min_std, generator, shared_noise
+        )
     z_samples = z.repeat_interleave(n_samples, dim=0)  # (B * S, L)
     mean = warm_mean.transpose(0, 1).clone()  # (H, B, A)
     std = th.full_like(mean, config.max_std)
     for _ in range(config.iterations):
-        noise = th.randn((horizon, batch, n_samples, action_dim), device=device, generator=generator)
+        noise = env_noise((horizon, batch, n_samples, action_dim), 1, generator, shared_noise, device)
         actions = noise.mul_(std.unsqueeze(2)).add_(mean.unsqueeze(2)).clamp_(-1.0, 1.0)  # (H, B, S, A)
         value, last = rollout(model, z_samples, actions.flatten(1, 2), config.gamma)
         value, last = value.view(batch, n_samples, 1), last.view(batch, n_samples, -1)
         if n_pi:  # per env: the samples, then the policy trajectories (M = S + P), as one batch of terminal values
             actions = th.cat([actions, pi_actions], dim=2)
             value, last = th.cat([value, pi_value], dim=1), th.cat([last, pi_last], dim=1)
-        terminal = terminal_value(model, last.flatten(0, 1), config.min_std, generator)
+        terminal = terminal_value(model, last.flatten(0, 1), batch, config.min_std, generator, shared_noise)
         value = (value.flatten(0, 1) + discount(config.gamma, horizon) * terminal).view(batch, -1).nan_to_num(0.0)  # (B, M)
         elite_value, elite_index = value.topk(n_elites, dim=1)  # (B, E)
         elite_actions = th.gather(actions, 2, elite_index[None, :, :, None].expand(horizon, -1, -1, action_dim))
@@ -121,9 +161,9 @@ def plan(
         new_std = ((weights * (elite_actions - new_mean.unsqueeze(2)) ** 2).sum(dim=2)).sqrt()
         new_std = new_std.clamp(std_floor, config.max_std)
         mean, std = config.momentum * mean + (1.0 - config.momentum) * new_mean, new_std
-    chosen = th.multinomial(score, 1, generator=generator).squeeze(1)  # an elite per env, by score
+    chosen = pick_elite(score, generator, shared_noise)
     action = elite_actions[0, th.arange(batch, device=device), chosen]  # (B, A)
     first_std = std[0]
     if explore:
-        action = action + first_std * th.randn(action.shape, device=device, generator=generator)
+        action = action + first_std * env_noise(tuple(action.shape), 0, generator, shared_noise, device)
     return action.clamp(-1.0, 1.0), mean.transpose(0, 1), first_std

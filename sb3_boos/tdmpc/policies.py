@@ -26,7 +26,8 @@ class TDMPCPolicy(BasePolicy):
     The plan's mean is warm-started from the previous step of the same env and reset at episode starts: pass
     ``episode_start`` to ``predict`` (``evaluate_policy`` and ``EvalCallback`` do; ``TDMPC_BOOS.learn`` does it
     itself). Deterministic plans draw their samples from a generator reseeded with ``planning_seed`` at every call,
-    so the same observation and warm start always give the same action.
+    every env of a batch the same draws, so the same observation and warm start always give the same action, whether
+    the env is planned alone or in a batch (up to the rounding of batched matmuls).
 
     :param observation_space: observation space
     :param action_space: Box action space
@@ -188,7 +189,7 @@ class TDMPCPolicy(BasePolicy):
             warm = self._warm_start(batch, horizon, z.device)
             action, mean, first_std = plan(
                 self.model, z, warm, horizon, self.planning_std, self.planner, self._generator(deterministic),
-                explore=not deterministic,
+                explore=not deterministic, shared_noise=deterministic,
             )  # fmt: skip
         self._warm_mean = mean
         self.last_plan_std = first_std.mean()

@@ -205,17 +205,20 @@ class WorldModel(nn.Module):
         """``tanh(pi(z))``, the policy prior without noise: ``(N, action_dim)``."""
         return th.tanh(self.policy(z))
 
-    def pi(self, z: th.Tensor, std: float = 0.0, generator: th.Generator | None = None) -> th.Tensor:
+    def pi(
+        self, z: th.Tensor, std: float = 0.0, generator: th.Generator | None = None, eps: th.Tensor | None = None
+    ) -> th.Tensor:
         """Policy prior ``(N, action_dim)``: ``tanh(pi(z))``, plus (``std > 0``) Gaussian noise of ``std`` clipped to
-        +-0.3, the sum clamped inside [-1, 1] with a straight-through gradient (TD-MPC v1's truncated normal)."""
+        +-0.3, the sum clamped inside [-1, 1] with a straight-through gradient (TD-MPC v1's truncated normal).
+
+        ``eps`` is the standard normal noise ``(N, action_dim)`` to use, drawn from ``generator`` when None.
+        """
         mu = self.pi_mean(z)
         if std > 0:
             # Drawn in fp32 whatever the compute precision: the same generator gives the same noise in fp32 and bf16.
-            noise = (
-                th.randn(mu.shape, device=mu.device, generator=generator)
-                .mul_(std)
-                .clamp_(-POLICY_NOISE_CLIP, POLICY_NOISE_CLIP)
-            )
+            if eps is None:
+                eps = th.randn(mu.shape, device=mu.device, generator=generator)
+            noise = (eps * std).clamp_(-POLICY_NOISE_CLIP, POLICY_NOISE_CLIP)
             return straight_through_clamp(mu + noise.to(mu.dtype))
         return mu
 
