@@ -27,6 +27,7 @@ import torch as th
 from gymnasium import spaces
 
 from sb3_boos import TDMPC_BOOS
+from sb3_boos.allocator import tune_allocator
 from sb3_boos.tdmpc.precision import PRECISIONS
 
 # The sizes of the three rows, and of their --tiny smoke versions.
@@ -130,6 +131,7 @@ def main() -> None:
     elapsed = time.perf_counter() - start
     name = th.cuda.get_device_name(args.device) if args.device.startswith("cuda") else "CPU"
     setting = f"precision {args.precision}, compile {args.compile}, {args.clock} clock, threads {th.get_num_threads()}"
+    setting += f", allocator {'tuned' if tune_allocator() else 'glibc defaults'} (sb3_boos/allocator.py)"
     print(f"device: {args.device} ({name}), torch {th.__version__}, {setting}")
     print("| what | reference TD-MPC (CPU, DESIGN.md) | sb3-boos | speed-up |\n| --- | --- | --- | --- |")
     for what, reference_ms, seconds in rows:
