@@ -44,3 +44,22 @@ def test_the_readme_shows_the_committed_table(preset):
     table = (preset / "final_success.md").read_text()
     assert table == final_success_table(json.loads((preset / "aggregates.json").read_text()))
     assert table in (ROOT / "README.md").read_text(), f"README 'Results' differs from {preset / 'final_success.md'}"
+
+
+@pytest.mark.parametrize("preset", PRESETS, ids=lambda p: p.name)
+def test_figure1_builds_today_the_config_of_every_committed_run(preset):
+    """``figure1 --preset <name>`` on a fresh clone reruns any committed cell with the same config.json."""
+    from sb3_boos.figure1 import _as_record, grid
+    from sb3_boos.hyperparams_io import preset_path
+
+    finished = [c.parent for c in sorted(preset.glob("*/*/seed_*/config.json")) if (c.parent / "done").is_file()]
+    assert finished
+    for run_dir in finished:
+        committed = json.loads((run_dir / "config.json").read_text())
+        seed = committed["seed"]
+        config = grid([committed["env_id"]], [committed["method"]], seed + 1, preset, num_threads=1,
+                      conf=str(preset_path(preset.name)), device="auto")[seed]  # fmt: skip
+        today = _as_record(config)
+        for record in (today, committed):
+            record.pop("log_folder")  # the absolute path of the checkout that ran it
+        assert today == committed, run_dir.relative_to(ROOT)
