@@ -4,7 +4,7 @@ A pixel update allocates and frees hundreds of megabytes of temporaries per call
 activations). By default glibc serves every block above its mmap threshold (at most 32 MiB) with a fresh mapping and
 unmaps it at free, so each update touches new pages again: about a million page faults, and a sixth of a pixel
 update's CPU time spent in the kernel. Raising the mmap and trim thresholds keeps freed blocks in the heap for the
-next update. Nothing that is computed changes; the process keeps its peak of temporaries mapped (measured: +0.15 GB
+next update. Nothing that is computed changes; the process keeps its peak of temporaries mapped (measured: +0.3 GiB
 peak memory at the paper's pixel sizes, ``benchmarks/allocator_speed.py``).
 
 ``SB3_BOOS_TUNE_ALLOCATOR=0`` in the environment keeps glibc's defaults.
