@@ -16,6 +16,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from sb3_boos.allocator import OPT_OUT_VARIABLE
+
 SPEED_SCRIPT = Path(__file__).with_name("tdmpc_speed.py")
 ROW = re.compile(r"^\| (?P<what>[^|]+) \| [\d,]+ ms \| (?P<ms>[\d,]+) ms \|")
 SETTINGS = {"glibc defaults": "0", "sb3-boos allocator": "1"}
@@ -25,7 +27,7 @@ def run_once(tune: str, args: argparse.Namespace) -> tuple[dict[str, float], int
     """One ``tdmpc_speed.py`` process: ``({row: ms}, minor page faults, peak memory in KiB)``."""
     command = [sys.executable, str(SPEED_SCRIPT), "--precision", args.precision, "--threads", str(args.threads),
                "--clock", args.clock, "--repeats", str(args.repeats)]  # fmt: skip
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True, env={**os.environ, "SB3_BOOS_TUNE_ALLOCATOR": tune})
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True, env={**os.environ, OPT_OUT_VARIABLE: tune})
     output = process.stdout.read()
     _, status, usage = os.wait4(process.pid, 0)
     if os.waitstatus_to_exitcode(status) != 0:

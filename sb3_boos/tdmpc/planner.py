@@ -64,8 +64,10 @@ def env_noise(shape: tuple[int, ...], env_dim: int, generator: th.Generator | No
 def prior(model: WorldModel, z: th.Tensor, batch: int, min_std: float, generator: th.Generator | None,
           shared: bool) -> th.Tensor:  # fmt: skip
     """Noisy policy-prior actions of latents ``(B * n, L)``, env-major, -> ``(B * n, A)`` (noise as :func:`env_noise`)."""
+    if min_std <= 0:
+        return model.pi(z)  # no noise, and nothing drawn from the generator (as WorldModel.pi)
     eps = env_noise((batch, z.shape[0] // batch, model.action_dim), 0, generator, shared, z.device).flatten(0, 1)
-    return model.pi(z, min_std, generator, eps)
+    return model.pi(z, min_std, eps=eps)
 
 
 def pick_elite(score: th.Tensor, generator: th.Generator | None, shared: bool) -> th.Tensor:
