@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from sb3_boos.plotting import final_success_table, plot_results
+from sb3_boos.run_folder import is_finished
 
 ROOT = Path(__file__).resolve().parents[1]
 PRESETS = sorted(p.parent for p in (ROOT / "results").glob("*/aggregates.json"))
@@ -20,7 +21,7 @@ def test_results_are_committed():
 @pytest.mark.parametrize("preset", PRESETS, ids=lambda p: p.name)
 def test_a_copy_of_the_curves_replots_to_the_committed_aggregates(preset, tmp_path):
     for csv in preset.glob("*/*/seed_*/evaluations.csv"):
-        if not (csv.parent / "done").is_file():
+        if not is_finished(csv.parent):
             continue  # a run still going (only on the machine that runs it: unfinished runs are never committed)
         target = tmp_path / csv.relative_to(preset)
         target.parent.mkdir(parents=True)
@@ -52,7 +53,7 @@ def test_figure1_builds_today_the_config_of_every_committed_run(preset):
     from sb3_boos.figure1 import _as_record, grid
     from sb3_boos.hyperparams_io import preset_path
 
-    finished = [c.parent for c in sorted(preset.glob("*/*/seed_*/config.json")) if (c.parent / "done").is_file()]
+    finished = [c.parent for c in sorted(preset.glob("*/*/seed_*/config.json")) if is_finished(c.parent)]
     assert finished
     for run_dir in finished:
         committed = json.loads((run_dir / "config.json").read_text())
